@@ -1,0 +1,99 @@
+"""Atomic, pickle-free ``.npz`` files with a JSON header, shared by every saved object.
+
+Layout: the arrays under their own names plus ``__header__``, a 0-d unicode array holding
+JSON with at least ``{"format": <kind>, "format_version": <int>}``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+HEADER_KEY = "__header__"
+
+
+class FileFormatError(ValueError):
+    """A file that cannot be read as what it claims to be (truncated, wrong kind, bad shapes)."""
+
+
+def atomic_write(path, write, *, suffix: str = ".tmp") -> Path:
+    """Call ``write(tmp_path)`` then rename the temporary file onto ``path``.
+
+    The temporary file lives in the destination folder, so the rename is atomic on POSIX and a
+    crash never leaves a half-written file under the final name.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def save_npz(path, arrays: Mapping[str, np.ndarray], header: Mapping, *,
+             compress: bool = True) -> Path:
+    """Write ``arrays`` and a JSON ``header`` to ``path`` (.npz) atomically, without pickle."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        path = path.with_suffix(path.suffix + ".npz") if path.suffix else path.with_suffix(".npz")
+    if HEADER_KEY in arrays:
+        raise ValueError(f"array name {HEADER_KEY!r} is reserved")
+    for key, arr in arrays.items():
+        if np.asarray(arr).dtype == object:
+            raise ValueError(f"array {key!r} has dtype object, which cannot be saved without pickle")
+    payload = {k: np.asarray(v) for k, v in arrays.items()}
+    payload[HEADER_KEY] = np.array(json.dumps(dict(header), sort_keys=True))
+    saver = np.savez_compressed if compress else np.savez
+
+    def write(tmp):
+        with open(tmp, "wb") as fh:
+            saver(fh, **payload)
+
+    return atomic_write(path, write)
+
+
+def load_npz(path, *, expected_format: str, max_version: int) -> tuple[dict, dict[str, np.ndarray]]:
+    """Read a file written by :func:`save_npz`; return ``(header, arrays)``.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    FileFormatError
+        The file is not a readable .npz, has no header, is of another kind, or is newer than
+        this version of multipred understands.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no such file: {path}")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if HEADER_KEY not in z.files:
+                raise FileFormatError(f"{path}: not a multipred file (no {HEADER_KEY} entry)")
+            header = json.loads(str(z[HEADER_KEY][()]))
+            arrays = {k: z[k] for k in z.files if k != HEADER_KEY}
+    except FileFormatError:
+        raise
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
+        raise FileFormatError(f"{path}: cannot be read as an .npz file "
+                              f"(truncated or corrupt?): {exc}") from exc
+    kind = header.get("format")
+    if kind != expected_format:
+        raise FileFormatError(f"{path}: holds a {kind!r} file, expected {expected_format!r}")
+    version = header.get("format_version")
+    if not isinstance(version, int) or version < 1 or version > max_version:
+        raise FileFormatError(f"{path}: format_version {version!r} is not supported "
+                              f"(this multipred reads versions 1 to {max_version})")
+    return header, arrays
