@@ -18,6 +18,9 @@ import sys
 COMMANDS: dict[str, str] = {
     "demo": "multipred.experiments.demo",
     "simulate": "simulation.command",
+    "train": "multipred.experiments.cmd_train",
+    "evaluate": "multipred.experiments.cmd_evaluate",
+    "reproduce": "multipred.experiments.cmd_reproduce",
 }
 
 

@@ -1,0 +1,121 @@
+"""Checks of the paper's claims against a run's metrics: each gives True, False or None (not
+testable with this run, e.g. a model left out, or a simulated-suite analysis on physical data)."""
+
+from __future__ import annotations
+
+from scipy import stats
+
+from multipred.experiments.paper import CLAIMS, PHYSICAL_RSA, SIM_ROC
+from multipred.experiments.profiles import CONDITIONS
+
+PCN, JZ, JK = "multipred", "jmvae-zero", "jmvae-kl"
+
+
+def mean_rho_p(rho: float, n: int) -> float:
+    """Two-sided p of a Spearman rho of ``n`` pairs (t with n - 2 degrees of freedom)."""
+    if n < 3:
+        return float("nan")
+    rho = min(max(rho, -0.999999), 0.999999)
+    t = rho * ((n - 2) / (1 - rho * rho)) ** 0.5
+    return float(2 * stats.t.sf(abs(t), n - 2))
+
+
+def _pooled(models, name, cond):
+    return models[name]["rsa"][cond]["pooled"]
+
+
+def _set_size(models, name, cond):
+    sets = models[name]["rsa"][cond]["sets"]
+    return min(s["n"] for s in sets.values())
+
+
+def check_claims(models: dict, suite: str, alpha: float) -> dict:
+    """Evaluate every claim of :data:`multipred.experiments.paper.CLAIMS`.
+
+    Returns ``{claim: {"text", "reproduced", "evidence"}}``.
+    """
+    out = {}
+
+    def put(key, ok, evidence):
+        out[key] = {"text": CLAIMS[key], "reproduced": ok, "evidence": evidence}
+
+    have = set(models)
+    if {PCN, JZ, JK} <= have:
+        rows, ok = [], True
+        for c in CONDITIONS:
+            r = {m: _pooled(models, m, c)["mean_rho"] for m in (PCN, JZ, JK)}
+            ok &= r[PCN] > max(r[JZ], r[JK])
+            rows.append(f"{c}: {r[PCN]:.3f} vs {r[JZ]:.3f} / {r[JK]:.3f}")
+        put("mpn_beats_jmvae_rsa", bool(ok), "; ".join(rows))
+        ps = {m: mean_rho_p(_pooled(models, m, "visual")["mean_rho"],
+                            _set_size(models, m, "visual")) for m in (PCN, JZ, JK)}
+        put("all_models_significant_visual", all(p < alpha for p in ps.values()),
+            ", ".join(f"{m} p={p:.2g}" for m, p in ps.items()))
+    else:
+        for k in ("mpn_beats_jmvae_rsa", "all_models_significant_visual"):
+            put(k, None, "needs multipred, jmvae-zero and jmvae-kl")
+    if JZ in have:
+        f = _pooled(models, JZ, "tactile")["fraction_significant"]
+        put("jmvae_zero_fails_tactile", f < 0.5, f"{100 * f:.1f} % of samples significant "
+            f"(paper {100 * PHYSICAL_RSA['tactile'][JZ][1]:.2f} %)")
+    else:
+        put("jmvae_zero_fails_tactile", None, "needs jmvae-zero")
+    if PCN in have:
+        f = _pooled(models, PCN, "tactile")["fraction_significant"]
+        put("mpn_significant_tactile", f > 0.5, f"{100 * f:.1f} % of samples significant "
+            f"(paper {100 * PHYSICAL_RSA['tactile'][PCN][1]:.2f} %)")
+    else:
+        put("mpn_significant_tactile", None, "needs multipred")
+    gen = [m for m in (PCN, JZ, JK) if m in have]
+    for key, mod, best in (("mpn_best_visual_reconstruction", "visual", PCN),
+                           ("jmvae_kl_best_tactile_reconstruction", "tactile", JK)):
+        if len(gen) == 3:
+            rows, ok = [], True
+            for c in CONDITIONS:
+                e = {m: models[m]["reconstruction"][c][mod]["mean_mse"] for m in gen}
+                ok &= min(e, key=e.get) == best
+                rows.append(f"{c}: " + ", ".join(f"{m} {v:.4g}" for m, v in e.items()))
+            put(key, bool(ok), "; ".join(rows))
+        else:
+            put(key, None, "needs multipred, jmvae-zero and jmvae-kl")
+    if "random" in have:
+        r = _pooled(models, "random", "both")
+        put("random_control_null", abs(r["mean_rho"]) < 0.05 and r["fraction_significant"] < 0.05,
+            f"mean rho {r['mean_rho']:.3f}, {100 * r['fraction_significant']:.1f} % significant")
+    else:
+        put("random_control_null", None, "needs the random control")
+    if suite != "sim":
+        for k in ("sim_all_sets_significant", "sim_loop_closures", "sim_roc"):
+            put(k, None, "a claim about the simulated suite")
+        return out
+    if PCN not in have:
+        for k in ("sim_all_sets_significant", "sim_loop_closures", "sim_roc"):
+            put(k, None, "needs multipred")
+        return out
+    sets = models[PCN]["rsa"]["both"]["sets"]
+    ps = {s: mean_rho_p(v["mean_rho"], v["n"]) for s, v in sets.items()}
+    put("sim_all_sets_significant", all(p < alpha and sets[s]["mean_rho"] > 0
+                                        for s, p in ps.items()),
+        ", ".join(f"{s} {sets[s]['mean_rho']:.3f} (p={p:.2g})" for s, p in ps.items()))
+    vc = models[PCN].get("viewcells")
+    if vc is None:
+        put("sim_loop_closures", None, "no view-cell result")
+    else:
+        cl = vc["closures"]
+
+        def between(a, b):
+            return cl.get(f"{a}->{b}", 0) + cl.get(f"{b}->{a}", 0)
+
+        pairs = {f"{a}-{b}": between(a, b) for a, b in (("test2", "test3"), ("test5", "test6"),
+                                                         ("test1", "test5"))}
+        put("sim_loop_closures", all(v > 0 for v in pairs.values()),
+            ", ".join(f"{k}: {v} events" for k, v in pairs.items())
+            + f"; quality {vc.get('loop_closure_quality')}")
+    roc = models[PCN].get("roc_2_3")
+    if roc is None:
+        put("sim_roc", None, "no ROC result")
+    else:
+        put("sim_roc", roc["auc"] >= SIM_ROC["auc"] - 0.1,
+            f"AUC {roc['auc']:.3f} (paper {SIM_ROC['auc']}), best threshold "
+            f"{roc['best_threshold']:.3f} (paper {SIM_ROC['best_threshold']})")
+    return out

@@ -1,0 +1,41 @@
+"""``multipred evaluate``: score a trained model (or a control) on a data folder."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from multipred.experiments.profiles import CONDITIONS
+
+HELP = "score a trained model (or the random / template controls) on test sets"
+DESCRIPTION = (
+    "Compute the paper's measures on every test set of DATA: rowwise RSA between the "
+    "representation and pose RDMs under both modalities, vision only and touch only, and the "
+    "reconstruction error of each modality; for a suite with test sets 2 and 3 also the ROC and "
+    "the view-cell memory. Prints a table and optionally writes the metrics as JSON.")
+
+
+def add_arguments(p):
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--model-dir", help="folder written by 'multipred train'")
+    src.add_argument("--control", choices=["random", "templates"],
+                     help="score an untrained control instead of a trained model")
+    p.add_argument("--data", required=True, help="data folder (test1.npz, ...) or one .npz file")
+    p.add_argument("--out", default=None, help="write the metrics to this JSON file")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random control")
+
+
+def run(args) -> int:
+    from multipred.experiments.single import evaluate_folder
+
+    res = evaluate_folder(args.model_dir, args.data, model=args.control, seed=args.seed)
+    print(f"{res['model']} on {', '.join(f'{k} ({v})' for k, v in res['sets'].items())}")
+    print(f"{'condition':<10} {'mean rho':>9} {'significant':>12}")
+    for c in CONDITIONS:
+        pooled = res["rsa"][c]["pooled"]
+        print(f"{c:<10} {pooled['mean_rho']:>9.3f} {100 * pooled['fraction_significant']:>11.1f}%")
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(res, indent=1))
+        print(f"metrics written to {args.out}")
+    return 0

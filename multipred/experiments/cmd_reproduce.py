@@ -1,0 +1,52 @@
+"""``multipred reproduce``: regenerate the paper's experiments and write a report."""
+
+from __future__ import annotations
+
+from multipred.experiments.models import MODEL_NAMES
+from multipred.experiments.profiles import PROFILES, SUITES
+
+HELP = "reproduce the paper's experiments end to end and write a report"
+DESCRIPTION = (
+    "Simulate the chosen data suite (or read --data), train MultiPredNet, JMVAE-zero and "
+    "JMVAE-kl, score them with the random-representation control and template matching, and "
+    "write OUT/report.md, OUT/metrics.json and OUT/figures/. Every stage is cached under "
+    "OUT/stages keyed by a hash of its inputs: running the same command again skips finished "
+    "stages, and changing a setting reruns only the stages that depend on it.")
+
+
+def add_arguments(p):
+    p.add_argument("--suite", choices=SUITES, default="sim",
+                   help="data suite: 'sim' (four quadrants, 6 test sets; view cells and ROC) or "
+                        "'physical' (the elliptical arena, 4 test sets)")
+    p.add_argument("--profile", choices=sorted(PROFILES), default="quick",
+                   help="'quick': reduced counts and epochs (minutes); 'paper': the paper's "
+                        "settings (200 epochs, full data; hours)")
+    p.add_argument("--out", default="runs/quick", help="output folder for the report and stages")
+    p.add_argument("--seed", type=int, default=0, help="seed of data generation and of every model")
+    p.add_argument("--data", default=None,
+                   help="folder of existing data sets (train.npz, test1.npz, ... as written by "
+                        "'multipred simulate', or the authors' .mat layout) instead of simulating")
+    p.add_argument("--models", nargs="+", choices=MODEL_NAMES, default=None,
+                   help="run only these models (default: all)")
+    p.add_argument("--scale", type=float, default=None,
+                   help="override the profile's data scale (fraction of the paper's counts)")
+    p.add_argument("--epochs", type=int, default=None,
+                   help="override the training epochs of every model")
+    p.add_argument("--quiet", action="store_true", help="no progress bars or stage lines")
+
+
+def run(args) -> int:
+    from multipred.experiments.runner import reproduce
+
+    if args.scale is not None and not (0 < args.scale <= 1):
+        raise ValueError(f"--scale must be in (0, 1], got {args.scale}")
+    if args.epochs is not None and args.epochs < 1:
+        raise ValueError(f"--epochs must be >= 1, got {args.epochs}")
+    res = reproduce(args.suite, args.profile, args.out, seed=args.seed, data=args.data,
+                    models=args.models, scale=args.scale, epochs=args.epochs, quiet=args.quiet)
+    if not args.quiet:
+        claims = res.metrics["claims"].values()
+        ok = sum(c["reproduced"] is True for c in claims)
+        tested = sum(c["reproduced"] is not None for c in claims)
+        print(f"{ok} of {tested} tested claims reproduced; report: {res.report}")
+    return 0

@@ -1,0 +1,33 @@
+"""``multipred train``: fit one model on a data folder and save it."""
+
+from __future__ import annotations
+
+from multipred.experiments.profiles import PROFILES
+
+HELP = "train one model (MultiPredNet or a JMVAE) on a data set and save it"
+DESCRIPTION = (
+    "Fit the chosen model on the training set of DATA (a folder with train.npz, as written by "
+    "'multipred simulate', or a single Dataset .npz) with the chosen profile's settings, and save "
+    "the model, its preprocessing and its settings into the folder OUT, for 'multipred evaluate'.")
+
+
+def add_arguments(p):
+    p.add_argument("--model", required=True, choices=["multipred", "jmvae-zero", "jmvae-kl"],
+                   help="which model to train")
+    p.add_argument("--data", required=True, help="data folder (train.npz, ...) or one .npz file")
+    p.add_argument("--out", required=True, help="folder to write the trained model into")
+    p.add_argument("--profile", choices=sorted(PROFILES), default="quick",
+                   help="training settings: 'quick' (few epochs) or 'paper' (200 epochs)")
+    p.add_argument("--epochs", type=int, default=None, help="override the profile's epochs")
+    p.add_argument("--seed", type=int, default=0, help="seed of the model")
+
+
+def run(args) -> int:
+    from multipred.experiments.single import train_model
+
+    if args.epochs is not None and args.epochs < 1:
+        raise ValueError(f"--epochs must be >= 1, got {args.epochs}")
+    out = train_model(args.model, args.data, args.out, profile=args.profile, seed=args.seed,
+                      epochs=args.epochs)
+    print(f"trained {args.model}; saved in {out}")
+    return 0

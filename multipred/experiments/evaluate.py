@@ -1,0 +1,158 @@
+"""Evaluation of one trained model on every test set, as the paper does it.
+
+For every test set and sensory condition ("both", "visual" only, "tactile" only): the
+representations (or the model's own distances), the representation RDM, the pose RDM and the
+rowwise RSA; for generative models the reconstruction of every modality and its per-sample MSE.
+Per-sample RSA results of all test sets are also pooled (the paper's N = 292 for the physical
+suite). For the ``sim`` suite, the view-cell memory over the 6 test sets in sequence and the ROC /
+precision-recall analysis between test sets 2 and 3.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from multipred.experiments.profiles import CONDITIONS, Profile
+
+
+def condition_inputs(inputs: dict, condition: str) -> dict:
+    """The model inputs under a sensory condition: drop-out leaves a modality out of the dict."""
+    if condition == "both":
+        return dict(inputs)
+    if condition not in inputs:
+        raise ValueError(f"condition {condition!r} names no modality of {list(inputs)}")
+    return {condition: inputs[condition]}
+
+
+def _summary(res) -> dict:
+    return {"mean_rho": float(res.mean_rho), "fraction_significant": float(res.fraction_significant),
+            "n": int(len(res.rho))}
+
+
+def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str):
+    """Score ``entry`` on every test set.
+
+    Parameters
+    ----------
+    entry : runner model entry (see :mod:`multipred.experiments.models`)
+    tests : dict
+        Test-set name -> preprocessed modality dict.
+    poses : dict
+        Test-set name -> ``(n, 3)`` ground-truth head poses.
+    profile : Profile
+    suite : str
+
+    Returns
+    -------
+    metrics : dict
+        JSON-able numbers.
+    arrays : dict
+        Named arrays for figures and notebooks (representations, per-sample rho and MSE).
+    """
+    from multipred.analysis import pose_rdm, representation_rdm, rsa
+
+    metrics: dict = {"rsa": {}, "reconstruction": {}}
+    arrays: dict[str, np.ndarray] = {}
+    for cond in CONDITIONS:
+        pooled_rho, pooled_p = [], []
+        per_set = {}
+        recon = {m: [] for m in profile.modalities} if entry.generative else None
+        for set_name, inputs in tests.items():
+            sub = condition_inputs(inputs, cond)
+            z = entry.represent(sub, tag=set_name)
+            if z is not None:
+                arrays[f"z/{set_name}/{cond}"] = np.asarray(z, dtype=np.float32)
+                d = representation_rdm(z)
+            else:
+                d = entry.distances(sub, sub, tags=(set_name, set_name))
+            arrays[f"rdm/{set_name}/{cond}"] = np.asarray(d, dtype=np.float32)
+            res = rsa(d, pose_rdm(poses[set_name]), alpha=profile.rsa_alpha)
+            per_set[set_name] = _summary(res)
+            pooled_rho.append(np.asarray(res.rho))
+            pooled_p.append(np.asarray(res.p))
+            arrays[f"rho/{set_name}/{cond}"] = np.asarray(res.rho)
+            arrays[f"p/{set_name}/{cond}"] = np.asarray(res.p)
+            if recon is not None:
+                rec = entry.reconstruct(sub)
+                for m in profile.modalities:
+                    err = np.mean((np.asarray(rec[m], np.float64) - inputs[m]) ** 2, axis=1)
+                    recon[m].append(err)
+                    arrays[f"mse/{set_name}/{cond}/{m}"] = err
+                    if set_name == next(iter(tests)):  # a few examples for figures 10 and 11
+                        arrays[f"recon/{set_name}/{cond}/{m}"] = np.asarray(rec[m][:4], np.float32)
+        rho = np.concatenate(pooled_rho)
+        p = np.concatenate(pooled_p)
+        metrics["rsa"][cond] = {
+            "pooled": {"mean_rho": float(rho.mean()),
+                       "fraction_significant": float(np.mean((p < profile.rsa_alpha) & (rho > 0))),
+                       "n": int(rho.size)},
+            "sets": per_set,
+        }
+        if recon is not None:
+            metrics["reconstruction"][cond] = {
+                m: {"mean_mse": float(np.concatenate(v).mean()),
+                    "median_mse": float(np.median(np.concatenate(v)))}
+                for m, v in recon.items()}
+    if suite == "sim":
+        metrics.update(_sim_place_recognition(entry, tests, poses, profile, arrays))
+    return metrics, arrays
+
+
+def _sim_place_recognition(entry, tests, poses, profile, arrays) -> dict:
+    """View-cell memory over the test sets in sequence and the ROC between sets 2 and 3."""
+    from multipred.analysis import ViewCellMemory, place_recognition_roc
+
+    out: dict = {}
+    names = list(tests)
+    if "test2" in tests and "test3" in tests:
+        d23 = entry.distances(tests["test2"], tests["test3"], tags=("test2", "test3"))
+        roc = place_recognition_roc(distances=d23, poses_query=poses["test2"],
+                                    poses_ref=poses["test3"],
+                                    pose_threshold=profile.pose_threshold,
+                                    thresholds=np.linspace(0.001, 1, profile.n_thresholds))
+        out["roc_2_3"] = {k: _num(getattr(roc, k)) for k in
+                          ("auc", "best_threshold", "precision", "recall", "f1", "pr_auc",
+                           "recall_at_100_precision")}
+        out["roc_2_3"]["confusion"] = np.asarray(roc.confusion).tolist()
+        arrays["roc/tpr"] = np.asarray(roc.tpr)
+        arrays["roc/fpr"] = np.asarray(roc.fpr)
+        arrays["roc/d23"] = np.asarray(d23, np.float32)
+    z_all = [arrays.get(f"z/{s}/both") for s in names]
+    if all(z is not None for z in z_all):
+        threshold = profile.viewcell_threshold
+        if threshold is None:
+            threshold = out.get("roc_2_3", {}).get("best_threshold") or 0.3
+        z = np.concatenate(z_all)
+        pose = np.concatenate([poses[s] for s in names])
+        labels = np.concatenate([np.full(len(poses[s]), i) for i, s in enumerate(names)])
+        mem = ViewCellMemory(threshold=float(threshold), pose_threshold=profile.pose_threshold)
+        res = mem.run(z, pose)
+        cell = np.asarray(res.cell)
+        reloc = np.asarray(res.is_relocalisation, bool)
+        matched = np.asarray(res.matched)
+        cell_set = np.full(cell.max() + 1, -1)
+        for i in range(len(cell)):  # the set in which each cell was created
+            if not reloc[i]:
+                cell_set[cell[i]] = labels[i]
+        closures = np.zeros((len(names), len(names)), int)
+        for i in np.flatnonzero(reloc):
+            closures[labels[i], cell_set[matched[i]]] += 1
+        arrays["viewcell/cell"] = cell
+        arrays["viewcell/reloc"] = reloc
+        arrays["viewcell/matched"] = matched
+        arrays["viewcell/labels"] = labels
+        out["viewcells"] = {
+            "threshold": float(threshold),
+            "n_cells": int(cell.max() + 1),
+            "n_relocalisations": int(reloc.sum()),
+            "loop_closure_quality": _num(res.loop_closure_quality),
+            "closures": {f"{names[a]}->{names[b]}": int(closures[a, b])
+                         for a in range(len(names)) for b in range(len(names))
+                         if a != b and closures[a, b]},
+        }
+    return out
+
+
+def _num(x):
+    x = float(x)
+    return x if np.isfinite(x) else None

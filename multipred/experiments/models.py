@@ -1,0 +1,207 @@
+"""The models of the paper's comparison behind one small interface, for the runner.
+
+Every entry offers ``fit(inputs)``, ``save(folder)`` / ``load(folder)``, ``represent(inputs)``
+(a ``(n, latent)`` array, or ``None`` for a model that only gives distances),
+``distances(query, reference)`` (``(n_q, n_r)``; 1 - Pearson of the representations unless the
+model defines its own) and ``reconstruct(inputs)`` (every modality, or ``None``). ``inputs`` is a
+modality dict of preprocessed arrays; drop-out is a dict without the missing modality.
+"""
+
+from __future__ import annotations
+
+import json
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from multipred.experiments.profiles import Profile
+
+MODEL_NAMES = ("multipred", "jmvae-zero", "jmvae-kl", "random", "templates")
+LABELS = {"multipred": "MultiPredNet", "jmvae-zero": "JMVAE-zero", "jmvae-kl": "JMVAE-kl",
+          "random": "Random", "templates": "Templates"}
+
+
+def correlation_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``1 - Pearson`` between every row of ``a`` and every row of ``b``."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    a = a - a.mean(1, keepdims=True)
+    b = b - b.mean(1, keepdims=True)
+    na = np.linalg.norm(a, axis=1, keepdims=True)
+    nb = np.linalg.norm(b, axis=1, keepdims=True)
+    if (na == 0).any() or (nb == 0).any():
+        raise ValueError("a representation is constant across its dimensions; its correlation "
+                         "distance is undefined")
+    return 1.0 - (a / na) @ (b / nb).T
+
+
+class _Entry:
+    name = ""
+    trainable = True
+    generative = False
+
+    def __init__(self, profile: Profile, seed: int, image_shape: tuple[int, int, int]):
+        self.profile = profile
+        self.seed = int(seed)
+        self.image_shape = tuple(image_shape)
+
+    def settings(self) -> dict:
+        """What determines the trained model (enters the stage key)."""
+        return {"name": self.name, "seed": self.seed, "modalities": self.profile.modalities,
+                "latent": self.profile.latent}
+
+    def fit(self, inputs: dict) -> dict:
+        return {}
+
+    def save(self, folder: Path) -> None:
+        pass
+
+    def load(self, folder: Path) -> None:
+        pass
+
+    def represent(self, inputs: dict, tag: str = "") -> np.ndarray | None:
+        """``(n, latent)`` representations of ``inputs``; ``tag`` names the data set."""
+        raise NotImplementedError
+
+    def distances(self, query: dict, reference: dict, tags: tuple[str, str] = ("", "")):
+        """``(n_q, n_r)`` distances between query and reference samples."""
+        return correlation_distances(self.represent(query, tags[0]),
+                                     self.represent(reference, tags[1]))
+
+    def reconstruct(self, inputs: dict) -> dict | None:
+        return None
+
+
+class MultiPredEntry(_Entry):
+    """MultiPredNet with the profile's sizes and training settings."""
+
+    name = "multipred"
+    generative = True
+
+    def settings(self):
+        return {**super().settings(), "pcn": self.profile.pcn}
+
+    def _new(self):
+        from multipred.pcn import MultiPredNet
+
+        return MultiPredNet(modalities=self.profile.modalities, latent=self.profile.latent,
+                            seed=self.seed)
+
+    def fit(self, inputs):
+        cfg = self.profile.pcn
+        self.model = self._new()
+        self.model.fit(inputs, epochs=cfg["epochs"], batch_size=cfg["batch_size"],
+                       inference_steps=cfg["inference_steps"], shuffle=cfg["shuffle"],
+                       progress=True)
+        hist = getattr(self.model, "history_", None)
+        return {"epochs": cfg["epochs"]} | ({"history": _jsonable(hist)} if hist else {})
+
+    def save(self, folder):
+        self.model.save(Path(folder) / "model.npz")
+
+    def load(self, folder):
+        from multipred.pcn import MultiPredNet
+
+        self.model = MultiPredNet.load(Path(folder) / "model.npz")
+
+    def represent(self, inputs, tag=""):
+        cfg = self.profile.pcn
+        return self.model.transform(inputs, max_iter=cfg["max_iter"], tol=cfg["tol"])
+
+    def reconstruct(self, inputs):
+        cfg = self.profile.pcn
+        return self.model.reconstruct(inputs, max_iter=cfg["max_iter"], tol=cfg["tol"])
+
+
+class JMVAEEntry(_Entry):
+    """JMVAE-zero or JMVAE-kl with the profile's sizes; a missing modality enters as zeros."""
+
+    generative = True
+
+    def __init__(self, kind: str, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.kind = kind
+        self.name = f"jmvae-{kind}"
+
+    def settings(self):
+        return {**super().settings(), "jmvae": self.profile.jmvae}
+
+    def fit(self, inputs):
+        from multipred.baselines import JMVAE
+
+        cfg = dict(self.profile.jmvae)
+        epochs, batch = cfg.pop("epochs"), cfg.pop("batch_size")
+        self.model = JMVAE(kind=self.kind, modalities=self.profile.modalities,
+                           latent=self.profile.latent, seed=self.seed, **cfg)
+        self.model.fit(inputs, epochs=epochs, batch_size=batch, progress=True)
+        hist = getattr(self.model, "history_", None)
+        return {"epochs": epochs} | ({"history": _jsonable(hist)} if hist else {})
+
+    def save(self, folder):
+        self.model.save(Path(folder) / "model.pt")
+
+    def load(self, folder):
+        from multipred.baselines import JMVAE
+
+        self.model = JMVAE.load(Path(folder) / "model.pt")
+
+    def represent(self, inputs, tag=""):
+        return self.model.transform(inputs)
+
+    def reconstruct(self, inputs):
+        return self.model.reconstruct(inputs)
+
+
+class RandomEntry(_Entry):
+    """The paper's control: random representations, one fixed draw per sample."""
+
+    name = "random"
+    trainable = False
+
+    def represent(self, inputs, tag=""):
+        from multipred.analysis import random_control
+
+        n = next(iter(inputs.values())).shape[0]
+        # one draw per data set, whatever the drop-out condition, as in the paper
+        return random_control(n, self.profile.latent, seed=self.seed + zlib.crc32(tag.encode()))
+
+
+class TemplateEntry(_Entry):
+    """Local-view template matching (RatSLAM / ViTa-SLAM style): distances only."""
+
+    name = "templates"
+    trainable = False
+
+    def represent(self, inputs, tag=""):
+        return None
+
+    def _split(self, inputs):
+        vis = inputs.get("visual")
+        if vis is not None:
+            vis = vis.reshape((vis.shape[0],) + self.image_shape)
+        return vis, inputs.get("tactile")
+
+    def distances(self, query, reference, tags=("", "")):
+        from multipred.baselines.templates import TemplateMatcher
+
+        qv, qt = self._split(query)
+        rv, rt = self._split(reference)
+        return TemplateMatcher().distances(images=qv, tactile=qt, ref_images=rv, ref_tactile=rt)
+
+
+def make_entry(name: str, profile: Profile, seed: int, image_shape) -> _Entry:
+    """The runner's entry for model ``name`` (one of :data:`MODEL_NAMES`)."""
+    if name == "multipred":
+        return MultiPredEntry(profile, seed, image_shape)
+    if name in ("jmvae-zero", "jmvae-kl"):
+        return JMVAEEntry(name.split("-")[1], profile, seed, image_shape)
+    if name == "random":
+        return RandomEntry(profile, seed, image_shape)
+    if name == "templates":
+        return TemplateEntry(profile, seed, image_shape)
+    raise ValueError(f"unknown model {name!r}; choose from {list(MODEL_NAMES)}")
+
+
+def _jsonable(obj):
+    return json.loads(json.dumps(obj, default=lambda o: np.asarray(o).tolist()))

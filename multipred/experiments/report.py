@@ -1,0 +1,172 @@
+"""The report of a reproduction: ``report.md``, ``metrics.json`` and PNG figures beside them.
+
+Every number in ``report.md`` is rendered from the ``metrics`` dict that is written to
+``metrics.json``, so the two can never disagree.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import platform
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import multipred
+from multipred.experiments.claims import check_claims
+from multipred.experiments.models import LABELS
+from multipred.experiments.paper import PHYSICAL_RSA, SIM_ROC
+from multipred.experiments.profiles import CONDITIONS
+
+log = logging.getLogger(__name__)
+
+COND_LABEL = {"both": "both", "visual": "vision only", "tactile": "touch only"}
+
+
+def git_commit() -> str | None:
+    """The commit of the multipred checkout in use, if it is a git checkout."""
+    root = Path(multipred.__file__).resolve().parent.parent
+    try:
+        out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                             text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if out.returncode != 0:
+        return None
+    dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                           capture_output=True, text=True, timeout=10).stdout.strip()
+    return out.stdout.strip() + ("-dirty" if dirty else "")
+
+
+def build_metrics(*, suite, profile, sets, test_names, metrics, stages, seed, data) -> dict:
+    """Everything the report shows, as one JSON-able dict."""
+    return {
+        "run": {"suite": suite, "profile": profile.name, "seed": seed,
+                "data": str(data) if data is not None else "simulated",
+                "command": " ".join(["multipred"] + sys.argv[1:]) if sys.argv[0].endswith(
+                    "multipred") else None,
+                "multipred_version": multipred.__version__, "commit": git_commit(),
+                "python": platform.python_version(), "machine": platform.machine()},
+        "settings": profile.to_dict(),
+        "data": {name: len(ds) for name, ds in sets.items()},
+        "test_sets": list(test_names),
+        "models": metrics,
+        "paper": {"physical_rsa": PHYSICAL_RSA, "sim_roc": SIM_ROC},
+        "claims": check_claims(metrics, suite, profile.rsa_alpha),
+        "stages": {k: {"seconds": round(v.seconds, 3), "reused": v.reused}
+                   for k, v in stages.items()},
+    }
+
+
+def _fmt(x, digits=3):
+    return "n/a" if x is None else f"{x:.{digits}f}"
+
+
+def _pct(x):
+    return "n/a" if x is None else f"{100 * x:.2f} %"
+
+
+def render_markdown(m: dict, figures: list[tuple[str, str]]) -> str:
+    """The text of ``report.md`` from the metrics dict and a list of (file, caption)."""
+    run, models = m["run"], m["models"]
+    lines = [f"# multipred reproduction: `{run['suite']}` suite, `{run['profile']}` profile", ""]
+    lines += [f"- command: `{run['command']}`" if run["command"] else "- command: (library call)",
+              f"- multipred {run['multipred_version']}, commit `{run['commit']}`, seed {run['seed']}",
+              f"- data: {run['data']}; sets: "
+              + ", ".join(f"{k} ({v})" for k, v in m["data"].items()), ""]
+    lines += ["## Place recognition: rowwise RSA", "",
+              "Spearman's rho between each sample's row of the representation RDM (1 - Pearson) "
+              "and of the pose RDM, pooled over all test sets; *significant* counts samples with "
+              f"p < {m['settings']['rsa_alpha']} and rho > 0. The paper's figures are from its "
+              "physical data set (N = 292).", ""]
+    lines += ["| condition | model | mean rho | significant | paper mean rho | paper significant |",
+              "|---|---|---|---|---|---|"]
+    for c in CONDITIONS:
+        for name, mm in models.items():
+            pooled = mm["rsa"][c]["pooled"]
+            paper = m["paper"]["physical_rsa"][c].get(name)
+            lines.append(f"| {COND_LABEL[c]} | {LABELS.get(name, name)} | "
+                         f"{_fmt(pooled['mean_rho'])} | {_pct(pooled['fraction_significant'])} | "
+                         f"{_fmt(paper[0]) if paper else '-'} | {_pct(paper[1]) if paper else '-'} |")
+    lines += ["", "Per test set (both modalities), mean rho / significant:", ""]
+    tests = m["test_sets"]
+    lines += ["| model | " + " | ".join(tests) + " |", "|---|" + "---|" * len(tests)]
+    for name, mm in models.items():
+        sets = mm["rsa"]["both"]["sets"]
+        lines.append(f"| {LABELS.get(name, name)} | " + " | ".join(
+            f"{_fmt(sets[t]['mean_rho'])} / {_pct(sets[t]['fraction_significant'])}"
+            for t in tests) + " |")
+    gen = {k: v for k, v in models.items() if v.get("reconstruction")}
+    if gen:
+        lines += ["", "## Reconstruction under sensor drop-out", "",
+                  "Mean squared error of each modality rebuilt from the joint representation, "
+                  "all test sets together (inputs in the models' scaled units).", "",
+                  "| condition | model | visual MSE | tactile MSE |", "|---|---|---|---|"]
+        for c in CONDITIONS:
+            for name, mm in gen.items():
+                r = mm["reconstruction"][c]
+                lines.append(f"| {COND_LABEL[c]} | {LABELS.get(name, name)} | "
+                             f"{_fmt(r['visual']['mean_mse'], 5)} | "
+                             f"{_fmt(r['tactile']['mean_mse'], 5)} |")
+    roc_models = {k: v["roc_2_3"] for k, v in models.items() if v.get("roc_2_3")}
+    if roc_models:
+        lines += ["", "## Place recognition between test sets 2 and 3 (ROC / precision-recall)", "",
+                  "| model | AUC | best threshold | precision | recall | F1 | PR-AUC | recall at 100 % precision |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for name, r in roc_models.items():
+            lines.append(f"| {LABELS.get(name, name)} | {_fmt(r['auc'])} | "
+                         f"{_fmt(r['best_threshold'])} | {_pct(r['precision'])} | "
+                         f"{_pct(r['recall'])} | {_pct(r['f1'])} | {_fmt(r['pr_auc'])} | "
+                         f"{_pct(r['recall_at_100_precision'])} |")
+        p = m["paper"]["sim_roc"]
+        lines.append(f"| paper (MultiPredNet) | {p['auc']} | {p['best_threshold']} | "
+                     f"{_pct(p['precision'])} | {_pct(p['recall'])} | {_pct(p['f1'])} | - | - |")
+    vc_models = {k: v["viewcells"] for k, v in models.items() if v.get("viewcells")}
+    if vc_models:
+        lines += ["", "## View-cell memory over the test sets in sequence", "",
+                  "| model | threshold | cells | re-localisations | loop-closure quality | "
+                  "closures between sets (query->cell: events) |", "|---|---|---|---|---|---|"]
+        for name, v in vc_models.items():
+            cl = ", ".join(f"{k}: {n}" for k, n in sorted(v["closures"].items())) or "none"
+            lines.append(f"| {LABELS.get(name, name)} | {_fmt(v['threshold'])} | {v['n_cells']} | "
+                         f"{v['n_relocalisations']} | {_pct(v['loop_closure_quality'])} | {cl} |")
+    lines += ["", "## The paper's claims", "", "| claim | reproduced | evidence |", "|---|---|---|"]
+    word = {True: "yes", False: "**no**", None: "not tested"}
+    for c in m["claims"].values():
+        lines.append(f"| {c['text']} | {word[c['reproduced']]} | {c['evidence']} |")
+    if figures:
+        lines += ["", "## Figures", ""]
+        for fname, caption in figures:
+            lines += [f"![{caption}]({fname})", "", f"*{caption}*", ""]
+    lines += ["", "## Stage wall times", "", "| stage | seconds | reused |", "|---|---|---|"]
+    for k, v in m["stages"].items():
+        lines.append(f"| {k} | {v['seconds']:.1f} | {'yes' if v['reused'] else 'no'} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_report(folder: Path, *, suite, profile, sets, test_names, metrics, eval_dirs, stages,
+                 seed, data) -> None:
+    """Write ``report.md``, ``metrics.json`` and ``figures/*.png`` into ``folder``."""
+    folder = Path(folder)
+    m = build_metrics(suite=suite, profile=profile, sets=sets, test_names=test_names,
+                      metrics=metrics, stages=stages, seed=seed, data=data)
+    figures = []
+    try:
+        from multipred.experiments.figures import make_figures
+
+        figures = make_figures(folder / "figures", m, sets, test_names, eval_dirs)
+    except ImportError as exc:  # matplotlib missing: the report still has every number
+        log.warning("figures skipped: %s", exc)
+    (folder / "metrics.json").write_text(json.dumps(m, indent=1, default=_json_default))
+    (folder / "report.md").write_text(render_markdown(m, figures))
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON-able: {type(o).__name__}")

@@ -1,0 +1,109 @@
+"""Train or evaluate one model on one data folder (``multipred train`` / ``multipred evaluate``).
+
+A trained model is a folder: ``entry.json`` (model name, profile, seed, input sizes),
+``preprocessor.json`` (fitted on the training set) and the model's own file.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from multipred.experiments.models import make_entry
+from multipred.experiments.profiles import CONDITIONS, get_profile
+
+
+def _read_sets(data) -> dict:
+    from multipred.data import Dataset, load_suite
+
+    data = Path(data)
+    if data.is_file():
+        return {data.stem: Dataset.load(data)}
+    if not data.is_dir():
+        raise FileNotFoundError(f"no such data file or folder: {data}")
+    return load_suite(data)
+
+
+def train_model(model: str, data, out, *, profile: str = "quick", seed: int = 0,
+                epochs: int | None = None) -> Path:
+    """Fit ``model`` on the training set of ``data`` and save it, with its preprocessor, in ``out``."""
+    from multipred.data import Preprocessor
+
+    prof = get_profile(profile).with_overrides(epochs=epochs)
+    sets = _read_sets(data)
+    train = sets.get("train") or (next(iter(sets.values())) if len(sets) == 1 else None)
+    if train is None:
+        raise ValueError(f"{data}: no training set (train.npz) among {sorted(sets)}")
+    entry = make_entry(model, prof, seed, train.visual.shape[1:])
+    if not entry.trainable:
+        raise ValueError(f"model {model!r} has nothing to train; use 'multipred evaluate' directly")
+    pre = Preprocessor().fit(train)
+    inputs = {m: v for m, v in pre.transform(train).items() if m in prof.modalities}
+    summary = entry.fit(inputs)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    entry.save(out)
+    (out / "preprocessor.json").write_text(json.dumps(pre.to_dict(), indent=1))
+    (out / "entry.json").write_text(json.dumps(
+        {"model": model, "profile": prof.to_dict(), "seed": seed,
+         "image_shape": list(train.visual.shape[1:]), "n_train": len(train),
+         "summary": {k: v for k, v in summary.items() if k != "history"}}, indent=1))
+    return out
+
+
+def load_trained(model_dir):
+    """The runner entry and preprocessor saved by :func:`train_model`."""
+    from multipred.data import Preprocessor
+    from multipred.experiments.profiles import Profile
+
+    model_dir = Path(model_dir)
+    info_path = model_dir / "entry.json"
+    if not info_path.exists():
+        raise FileNotFoundError(f"{model_dir}: not a trained-model folder (no entry.json); "
+                                "make one with 'multipred train'")
+    info = json.loads(info_path.read_text())
+    prof = dict(info["profile"])
+    prof["models"] = tuple(prof["models"])
+    entry = make_entry(info["model"], Profile(**prof), info["seed"], tuple(info["image_shape"]))
+    entry.load(model_dir)
+    pre = Preprocessor.from_dict(json.loads((model_dir / "preprocessor.json").read_text()))
+    return entry, pre
+
+
+def evaluate_folder(model_dir, data, *, model: str | None = None, profile: str = "quick",
+                    seed: int = 0) -> dict:
+    """RSA (three conditions) and reconstruction MSE of a model on every test set of ``data``.
+
+    ``model_dir`` is a folder from :func:`train_model`; for the untrained controls
+    (``random``, ``templates``) give ``model`` instead and a preprocessor is fitted on the
+    data's training set.
+    """
+    from multipred.data import Preprocessor
+    from multipred.experiments.evaluate import evaluate_model
+
+    sets = _read_sets(data)
+    if model_dir is not None:
+        entry, pre = load_trained(model_dir)
+        prof = entry.profile
+    else:
+        prof = get_profile(profile)
+        if "train" not in sets:
+            raise ValueError(f"{data}: needs train.npz to fit the preprocessing for {model!r}")
+        any_set = next(iter(sets.values()))
+        entry = make_entry(model, prof, seed, any_set.visual.shape[1:])
+        if entry.trainable:
+            raise ValueError(f"model {model!r} must be trained first: 'multipred train'")
+        pre = Preprocessor().fit(sets["train"])
+    tests = {n: s for n, s in sets.items() if n != "train"} or sets
+    inputs = {n: {m: v for m, v in pre.transform(s).items() if m in prof.modalities}
+              for n, s in tests.items()}
+    for n, x in inputs.items():
+        if len(next(iter(x.values()))) < 3:
+            raise ValueError(f"test set {n!r} has fewer than 3 samples; RSA needs at least 3")
+    poses = {n: np.asarray(s.poses, np.float64) for n, s in tests.items()}
+    suite = "sim" if {"test2", "test3"} <= set(tests) else "physical"
+    metrics, _ = evaluate_model(entry, inputs, poses, prof, suite)
+    return {"model": entry.name, "sets": {n: len(s) for n, s in tests.items()},
+            "conditions": list(CONDITIONS), **metrics}
