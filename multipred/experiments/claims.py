@@ -24,11 +24,6 @@ def _pooled(models, name, cond):
     return models[name]["rsa"][cond]["pooled"]
 
 
-def _set_size(models, name, cond):
-    sets = models[name]["rsa"][cond]["sets"]
-    return min(s["n"] for s in sets.values())
-
-
 def check_claims(models: dict, suite: str, alpha: float) -> dict:
     """Evaluate every claim of :data:`multipred.experiments.paper.CLAIMS`.
 
@@ -47,8 +42,7 @@ def check_claims(models: dict, suite: str, alpha: float) -> dict:
             ok &= r[PCN] > max(r[JZ], r[JK])
             rows.append(f"{c}: {r[PCN]:.3f} vs {r[JZ]:.3f} / {r[JK]:.3f}")
         put("mpn_beats_jmvae_rsa", bool(ok), "; ".join(rows))
-        ps = {m: mean_rho_p(_pooled(models, m, "visual")["mean_rho"],
-                            _set_size(models, m, "visual")) for m in (PCN, JZ, JK)}
+        ps = {m: _pooled(models, m, "visual")["p_mean_rho"] for m in (PCN, JZ, JK)}
         put("all_models_significant_visual", all(p < alpha for p in ps.values()),
             ", ".join(f"{m} p={p:.2g}" for m, p in ps.items()))
     else:

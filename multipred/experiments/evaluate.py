@@ -85,7 +85,7 @@ def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str
         metrics["rsa"][cond] = {
             "pooled": {"mean_rho": float(rho.mean()),
                        "fraction_significant": float(np.mean((p < profile.rsa_alpha) & (rho > 0))),
-                       "n": int(rho.size)},
+                       "n": int(rho.size), "p_mean_rho": _p_positive(rho)},
             "sets": per_set,
         }
         if recon is not None:
@@ -151,6 +151,16 @@ def _sim_place_recognition(entry, tests, poses, profile, arrays) -> dict:
                          if a != b and closures[a, b]},
         }
     return out
+
+
+def _p_positive(rho: np.ndarray) -> float:
+    """One-sided Wilcoxon signed-rank p that the per-sample rhos are centred above zero."""
+    from scipy import stats
+
+    rho = rho[np.isfinite(rho)]
+    if rho.size < 3 or np.all(rho == 0):
+        return 1.0
+    return float(stats.wilcoxon(rho, alternative="greater").pvalue)
 
 
 def _num(x):

@@ -22,14 +22,15 @@ SIM_LOOP_CLOSURES = [("test2", "test3"), ("test5", "test6"), ("test5", "test1")]
 CLAIMS = {
     "mpn_beats_jmvae_rsa": "MultiPredNet has a higher mean rho than JMVAE-zero and JMVAE-kl in all "
                            "three sensory conditions",
-    "all_models_significant_visual": "every model keeps a significant mean correlation with vision "
-                                     "only",
+    "all_models_significant_visual": "every model keeps a significantly positive mean rho with "
+                                     "vision only (one-sided Wilcoxon over all test samples)",
     "jmvae_zero_fails_tactile": "JMVAE-zero loses significance for most samples with touch only",
     "mpn_significant_tactile": "MultiPredNet stays significant for most samples with touch only",
     "mpn_best_visual_reconstruction": "MultiPredNet has the lowest visual reconstruction error",
     "jmvae_kl_best_tactile_reconstruction": "JMVAE-kl has the lowest tactile reconstruction error",
     "random_control_null": "random representations show no correlation with pose",
-    "sim_all_sets_significant": "MultiPredNet's mean rho is significant in every simulated test set",
+    "sim_all_sets_significant": "MultiPredNet's mean rho clears the per-sample significance line "
+                                "(p < alpha at the set's n) in every simulated test set",
     "sim_loop_closures": "the view-cell memory finds loop closures between sets 2-3, 5-6 and 5-1",
     "sim_roc": "test sets 2 vs 3 give an ROC AUC near 0.84",
 }

@@ -1,0 +1,73 @@
+"""Read what ``multipred reproduce`` left in its output folder (for notebooks and scripts)."""
+
+from __future__ import annotations
+
+import json
+from functools import cached_property
+from pathlib import Path
+
+from multipred._io import load_npz
+from multipred.experiments.cache import MARKER
+
+
+class RunResults:
+    """The artefacts of one reproduction folder.
+
+    Parameters
+    ----------
+    out : path
+        The ``--out`` folder of ``multipred reproduce``.
+
+    Attributes
+    ----------
+    metrics : dict
+        The contents of ``metrics.json`` (every number of the report).
+    """
+
+    def __init__(self, out):
+        self.out = Path(out)
+        if not (self.out / "metrics.json").exists():
+            raise FileNotFoundError(f"{self.out}: no metrics.json; run 'multipred reproduce "
+                                    f"--out {self.out}' first")
+        self.metrics = json.loads((self.out / "metrics.json").read_text())
+
+    def _stage(self, name: str) -> Path:
+        found = [p for p in (self.out / "stages").glob(f"{name}-*") if (p / MARKER).exists()]
+        if not found:
+            raise FileNotFoundError(f"{self.out}: no finished stage {name!r}")
+        return max(found, key=lambda p: (p / MARKER).stat().st_mtime)
+
+    @property
+    def models(self) -> list[str]:
+        return list(self.metrics["models"])
+
+    @property
+    def test_sets(self) -> list[str]:
+        return list(self.metrics["test_sets"])
+
+    @cached_property
+    def sets(self) -> dict:
+        """Every data set of the run, as :class:`multipred.data.Dataset`."""
+        from multipred.data import load_suite
+
+        return load_suite(self._stage("data"))
+
+    def arrays(self, model: str) -> dict:
+        """The evaluation arrays of ``model``: keys like ``"z/test1/both"``, ``"rho/test1/visual"``,
+        ``"mse/test1/tactile/visual"``, ``"rdm/test1/both"``, ``"roc/tpr"``, ``"viewcell/cell"``."""
+        _, arrays = load_npz(self._stage(f"eval-{model}") / "arrays.npz",
+                             expected_format="multipred.eval", max_version=1)
+        return arrays
+
+    def trained_model(self, model: str):
+        """The runner entry of a trained model (``.model`` is the MultiPredNet / JMVAE object)."""
+        from multipred.experiments.models import make_entry
+        from multipred.experiments.profiles import Profile
+
+        prof = dict(self.metrics["settings"])
+        prof["models"] = tuple(prof["models"])
+        shape = self.sets["train"].visual.shape[1:]
+        entry = make_entry(model, Profile(**prof), self.metrics["run"]["seed"], shape)
+        if entry.trainable:
+            entry.load(self._stage(f"train-{model}"))
+        return entry
