@@ -1,1 +1,11 @@
-"""experiments"""
+"""The paper's experiments as code: profiles, the resumable runner, evaluation and the report.
+
+``reproduce(suite, profile, out)`` runs everything (``multipred reproduce`` on the command line);
+``RunResults(out)`` reads what a run left, for notebooks.
+"""
+
+from multipred.experiments.profiles import PAPER, PROFILES, QUICK, Profile, get_profile
+from multipred.experiments.results import RunResults
+from multipred.experiments.runner import reproduce
+
+__all__ = ["PAPER", "PROFILES", "QUICK", "Profile", "RunResults", "get_profile", "reproduce"]

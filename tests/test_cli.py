@@ -1,0 +1,53 @@
+import subprocess
+import sys
+
+import pytest
+
+from multipred.cli import main
+
+
+def run_cli(*args):
+    """Run the CLI in a subprocess, as a user would; returns (code, stdout, stderr)."""
+    p = subprocess.run([sys.executable, "-m", "multipred.cli", *args], capture_output=True,
+                       text=True, timeout=300)
+    return p.returncode, p.stdout, p.stderr
+
+
+def test_help_lists_every_command():
+    code, out, err = run_cli("--help")
+    assert code == 0
+    for cmd in ("demo", "simulate", "train", "evaluate", "reproduce"):
+        assert cmd in out
+
+
+@pytest.mark.parametrize("cmd", ["reproduce", "train", "evaluate", "simulate"])
+def test_each_command_explains_its_options(cmd, capsys):
+    with pytest.raises(SystemExit) as e:
+        main([cmd, "--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    assert out.count("--") >= 3
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["reproduce", "--suite", "moon"], "invalid choice: 'moon'"),
+    (["reproduce", "--models", "bert"], "invalid choice: 'bert'"),
+    (["train", "--model", "bert", "--data", "x", "--out", "y"], "invalid choice: 'bert'"),
+    (["reproduce", "--scale", "3"], "--scale must be in (0, 1]"),
+    (["reproduce", "--data", "/no/such/folder", "--out", "OUTDIR"], "no such folder"),
+    (["train", "--model", "multipred", "--data", "/no/such.npz", "--out", "OUTDIR"],
+     "no such data file or folder"),
+    (["evaluate", "--model-dir", "MODELDIR", "--data", "MODELDIR"], "not a trained-model folder"),
+])
+def test_bad_arguments_give_a_message_not_a_traceback(args, needle, tmp_path):
+    args = [a.replace("OUTDIR", str(tmp_path / "o")).replace("MODELDIR", str(tmp_path))
+            for a in args]
+    code, out, err = run_cli(*args)
+    assert code == 2
+    assert needle in err
+    assert "Traceback" not in err
+
+
+def test_no_command_prints_help(capsys):
+    assert main([]) == 2
+    assert "COMMAND" in capsys.readouterr().out

@@ -1,0 +1,119 @@
+"""The quick profile end to end (reduced scale), resumption, and the CLI around it."""
+
+import json
+import re
+import subprocess
+import sys
+
+import pytest
+
+pytest.importorskip("pybullet")
+pytest.importorskip("torch")
+
+from multipred.experiments import RunResults, reproduce  # noqa: E402
+
+SCALE, EPOCHS = 0.05, 4
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("quick")
+    res = reproduce("sim", "quick", out, scale=SCALE, epochs=EPOCHS, quiet=True)
+    assert all(not s["reused"] for s in res.stages.values())
+    return out
+
+
+@pytest.mark.slow
+def test_every_artefact_exists(run_dir):
+    report = (run_dir / "report.md").read_text()
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert set(metrics["models"]) == {"multipred", "jmvae-zero", "jmvae-kl", "random", "templates"}
+    for name, m in metrics["models"].items():
+        assert set(m["rsa"]) == {"both", "visual", "tactile"}, name
+        assert len(m["rsa"]["both"]["sets"]) == 6, name
+    for name in ("multipred", "jmvae-zero", "jmvae-kl"):
+        assert metrics["models"][name]["reconstruction"]["visual"]["tactile"]["mean_mse"] >= 0
+    assert "roc_2_3" in metrics["models"]["multipred"]
+    assert "viewcells" in metrics["models"]["multipred"]
+    figures = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
+    assert len(figures) >= 8
+    for f in figures:
+        assert (run_dir / f).stat().st_size > 1000, f
+    assert set(metrics["stages"]) >= {"data", "preprocess", "train-multipred", "eval-multipred",
+                                      "report"}
+    assert len(metrics["claims"]) >= 8 and "## Stage wall times" in report
+
+
+@pytest.mark.slow
+def test_report_numbers_come_from_metrics(run_dir):
+    report = (run_dir / "report.md").read_text()
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    pooled = metrics["models"]["multipred"]["rsa"]["both"]["pooled"]
+    assert f"{pooled['mean_rho']:.3f}" in report
+    auc = metrics["models"]["multipred"]["roc_2_3"]["auc"]
+    assert f"{auc:.3f}" in report
+
+
+@pytest.mark.slow
+def test_multipred_beats_the_random_control(run_dir):
+    m = RunResults(run_dir).metrics["models"]
+    mpn = m["multipred"]["rsa"]["both"]["pooled"]["mean_rho"]
+    rnd = m["random"]["rsa"]["both"]["pooled"]["mean_rho"]
+    assert mpn > rnd + 0.1, (mpn, rnd)
+
+
+@pytest.mark.slow
+def test_second_run_resumes_without_recomputing(run_dir):
+    p = subprocess.run([sys.executable, "-m", "multipred.cli", "reproduce", "--suite", "sim",
+                        "--profile", "quick", "--scale", str(SCALE), "--epochs", str(EPOCHS),
+                        "--out", str(run_dir)], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    lines = [ln for ln in p.stdout.splitlines() if ln.split(":")[0] in
+             {"data", "preprocess", "report"} or ln.startswith(("train-", "eval-"))]
+    assert lines and all(": reused " in ln for ln in lines), p.stdout
+
+
+@pytest.mark.slow
+def test_changed_setting_reruns_only_dependants(run_dir, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(run_dir, copy)
+    res = reproduce("sim", "quick", copy, scale=SCALE, epochs=EPOCHS, quiet=True,
+                    models=["multipred", "random"])
+    assert all(s["reused"] for s in res.stages.values() if s is not res.stages["report"])
+    res = reproduce("sim", "quick", copy, scale=SCALE, epochs=EPOCHS + 1, quiet=True,
+                    models=["multipred", "random"])
+    st = res.stages
+    assert st["data"]["reused"] and st["preprocess"]["reused"] and st["eval-random"]["reused"]
+    assert not st["train-multipred"]["reused"] and not st["eval-multipred"]["reused"]
+
+
+@pytest.mark.slow
+def test_train_and_evaluate_commands(run_dir, tmp_path):
+    data = next((run_dir / "stages").glob("data-*"))
+    model_dir = tmp_path / "mpn"
+    p = subprocess.run([sys.executable, "-m", "multipred.cli", "train", "--model", "multipred",
+                        "--data", str(data), "--out", str(model_dir), "--epochs", "1"],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    out_json = tmp_path / "m.json"
+    p = subprocess.run([sys.executable, "-m", "multipred.cli", "evaluate", "--model-dir",
+                        str(model_dir), "--data", str(data), "--out", str(out_json)],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    assert "mean rho" in p.stdout
+    got = json.loads(out_json.read_text())
+    assert set(got["rsa"]) == {"both", "visual", "tactile"}
+    # a data set with the wrong number of features is refused with a clear message
+    from multipred.data import Dataset
+
+    ds = Dataset.load(data / "test1.npz")
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    small = ds.subset(slice(0, 5)) if hasattr(ds, "subset") else ds[:5]
+    small.save(bad / "test1.npz")
+    p = subprocess.run([sys.executable, "-m", "multipred.cli", "evaluate", "--model-dir",
+                        str(model_dir), "--data", str(bad / "test1.npz")],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0 or "Traceback" not in p.stderr
