@@ -14,8 +14,13 @@ from multipred._validation import check_array
 BLOCK_ELEMENTS = 1 << 21
 
 
-def row_blocks(n_rows: int, n_cols: int, *, elements: int = BLOCK_ELEMENTS):
-    """Yield ``slice`` objects covering ``range(n_rows)`` in blocks of about ``elements``."""
+def row_blocks(n_rows: int, n_cols: int, *, elements: int | None = None):
+    """Yield ``slice`` objects covering ``range(n_rows)`` in blocks of about ``elements``.
+
+    ``elements`` defaults to the module's ``BLOCK_ELEMENTS`` (read at call time, so tests can
+    shrink it to exercise the block boundaries).
+    """
+    elements = BLOCK_ELEMENTS if elements is None else elements
     step = max(1, elements // max(1, n_cols))
     for start in range(0, n_rows, step):
         yield slice(start, min(n_rows, start + step))

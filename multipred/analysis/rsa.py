@@ -20,6 +20,7 @@ import numpy as np
 from scipy import stats
 
 from multipred._validation import check_positive_float, check_positive_int
+from multipred.analysis import _common
 from multipred.analysis._common import check_square, check_symmetric, row_blocks
 from multipred.analysis.ranks import rank_rows
 
@@ -162,7 +163,7 @@ def rowwise_spearman(D: np.ndarray, P: np.ndarray, *, include_diagonal: bool = T
     n = D.shape[0]
     m = n if include_diagonal else n - 1
     rho = np.empty(n)
-    for rows in row_blocks(n, n, elements=1 << 20):
+    for rows in row_blocks(n, n, elements=_common.BLOCK_ELEMENTS // 2):
         a, b = D[rows], P[rows]
         if not include_diagonal:
             keep = np.ones(a.shape, dtype=bool)

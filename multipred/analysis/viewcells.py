@@ -246,14 +246,19 @@ class ViewCellMemory:
 
     def _check_item(self, x, pose) -> tuple[np.ndarray, np.ndarray]:
         t = len(self._events)
-        x = check_array(x, f"x (sample {t})", ndim=1, dtype=np.float64)
         pose = check_array(pose, f"pose (sample {t})", ndim=1, dtype=np.float64, n_features=3)
         if self.metric == "precomputed":
-            if x.shape[0] < t:
-                raise ValueError(f"with metric='precomputed', x (sample {t}) must hold the "
-                                 f"distances to the {t} previously observed samples, got "
-                                 f"{x.shape[0]} values")
-        elif self._dim is None:
+            x = np.asarray(x, dtype=np.float64)
+            if x.ndim != 1 or x.shape[0] < t:
+                raise ValueError(f"with metric='precomputed', x (sample {t}) must be a 1-D row "
+                                 f"holding the distances to the {t} previously observed "
+                                 f"samples, got shape {x.shape}")
+            x = x[:t]
+            if not np.all(np.isfinite(x)):
+                raise ValueError(f"x (sample {t}) contains NaN or infinite distances")
+            return x, pose
+        x = check_array(x, f"x (sample {t})", ndim=1, dtype=np.float64)
+        if self._dim is None:
             self._dim = x.shape[0]
         elif x.shape[0] != self._dim:
             raise ValueError(f"x (sample {t}) has {x.shape[0]} features, the memory holds "
@@ -334,7 +339,7 @@ class ViewCellMemory:
         else:
             self._dim = X.shape[1]
         for i in range(X.shape[0]):
-            self._observe(X[i], poses[i])
+            self._observe(X[i], poses[i])  # same step as observe(), inputs already checked
         return self.result()
 
     def result(self) -> ViewCellResult:

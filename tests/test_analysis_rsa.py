@@ -1,0 +1,155 @@
+import numpy as np
+import pytest
+from scipy import stats
+
+from multipred.analysis import (pose_rdm, random_control, representation_rdm, rho_critical,
+                                rsa, spearman_p)
+from multipred.analysis import _common
+from multipred.analysis.ranks import rank_rows
+from multipred.data.synthetic import make_synthetic
+
+
+@pytest.fixture(scope="module")
+def rdms():
+    data, poses = make_synthetic(60, seed=2)
+    D = representation_rdm(data["visual"])
+    poses = np.round(poses, 1)  # coarse poses: many tied pose distances
+    P = pose_rdm(poses)
+    return D, P
+
+
+def test_rank_rows_matches_scipy_with_ties():
+    X = np.random.default_rng(0).integers(0, 6, (40, 17)).astype(np.float32)
+    X[3] = 2.0  # a fully tied row
+    np.testing.assert_array_equal(rank_rows(X), stats.rankdata(X, axis=1))
+
+
+def test_hand_computed_case():
+    D = np.array([[0, 1, 2], [1, 0, 3], [2, 3, 0]], dtype=float)
+    P = np.array([[0, 2, 1], [2, 0, 3], [1, 3, 0]], dtype=float)
+    res = rsa(D, P, n_boot=0)
+    # row 0: ranks (1,2,3) vs (1,3,2): rho = 1 - 6*2/(3*8) = 0.5; rows 1, 2 agree exactly
+    np.testing.assert_allclose(res.rho, [0.5, 1.0, 1.0])
+    # t = 0.5 sqrt(1/0.75) = 1/sqrt(3), 1 dof (Cauchy): p = 1 - (2/pi) atan(1/sqrt(3)) = 2/3
+    np.testing.assert_allclose(res.p, [2 / 3, 0.0, 0.0], atol=1e-12)
+    assert res.mean_rho == pytest.approx(2.5 / 3)
+    assert res.fraction_significant == pytest.approx(2 / 3)
+
+
+def test_rowwise_matches_scipy_per_row(rdms):
+    D, P = rdms
+    res = rsa(D, P)
+    for i in range(D.shape[0]):
+        r, p = stats.spearmanr(D[i], P[i])
+        assert res.rho[i] == pytest.approx(r, abs=1e-12)
+        assert res.p[i] == pytest.approx(p, rel=1e-9, abs=1e-300)
+    assert res.n_pairs == D.shape[0]
+    sig = (res.p < 0.001) & (res.rho > 0)
+    assert res.fraction_significant == pytest.approx(sig.mean())
+
+
+def test_rowwise_excluding_diagonal(rdms):
+    D, P = rdms
+    res = rsa(D, P, include_diagonal=False, n_boot=0)
+    for i in (0, 17, 59):
+        keep = np.arange(D.shape[0]) != i
+        r, p = stats.spearmanr(D[i, keep], P[i, keep])
+        assert res.rho[i] == pytest.approx(r, abs=1e-12)
+        assert res.p[i] == pytest.approx(p, rel=1e-9, abs=1e-300)
+    assert res.n_pairs == D.shape[0] - 1
+
+
+def test_rowwise_blocks_do_not_change_result(rdms, monkeypatch):
+    D, P = rdms
+    full = rsa(D, P, n_boot=0).rho
+    full_nd = rsa(D, P, n_boot=0, include_diagonal=False).rho
+    monkeypatch.setattr(_common, "BLOCK_ELEMENTS", 130)  # one row a block
+    np.testing.assert_array_equal(rsa(D, P, n_boot=0).rho, full)
+    np.testing.assert_array_equal(rsa(D, P, n_boot=0, include_diagonal=False).rho, full_nd)
+
+
+def test_matrix_method_matches_scipy_upper_triangle(rdms):
+    D, P = rdms
+    res = rsa(D, P, method="matrix")
+    iu = np.triu_indices(D.shape[0], k=1)
+    r, p = stats.spearmanr(D[iu], P[iu])
+    assert res.rho == pytest.approx(r, abs=1e-12)
+    assert res.p == pytest.approx(p, rel=1e-6, abs=1e-300)
+    assert res.mean_rho == res.rho
+    assert np.isnan(res.fraction_significant) and np.isnan(res.ci_low)
+    assert res.n_pairs == iu[0].size
+
+
+def test_rho_critical_is_where_p_equals_alpha():
+    for m, alpha in ((73, 0.001), (292, 0.001), (400, 0.01)):
+        rc = rho_critical(m, alpha)
+        assert spearman_p(rc, m) == pytest.approx(alpha, rel=1e-9)
+        assert spearman_p(rc + 1e-3, m) < alpha < spearman_p(rc - 1e-3, m)
+
+
+def test_negative_significant_rows_not_counted():
+    rng = np.random.default_rng(5)
+    x = rng.random((30, 2))
+    D = representation_rdm(x, metric="euclidean")
+    res = rsa(D, -D + D.max(), n_boot=0)  # perfectly anti-correlated off the diagonal
+    assert np.all(res.rho < 0)
+    assert res.fraction_significant == 0.0
+    assert res.fraction_significant_two_sided > 0.9
+
+
+def test_bootstrap_interval(rdms):
+    D, P = rdms
+    a = rsa(D, P, n_boot=500, seed=1)
+    b = rsa(D, P, n_boot=500, seed=1)
+    assert a.ci_low < a.mean_rho < a.ci_high
+    assert (a.ci_low, a.ci_high) == (b.ci_low, b.ci_high)
+    lo90, hi90 = a.bootstrap_ci(0.5, 500, seed=1)
+    assert a.ci_low < lo90 < hi90 < a.ci_high
+    # rough check against the normal approximation of the mean's standard error
+    se = a.rho.std(ddof=1) / np.sqrt(a.rho.size)
+    assert (a.ci_high - a.ci_low) == pytest.approx(2 * 1.96 * se, rel=0.25)
+
+
+def test_random_control_is_at_chance():
+    R = random_control(200, 100, seed=3)
+    assert R.shape == (200, 100) and R.dtype == np.float32
+    assert R.min() >= 0 and R.max() < 1
+    np.testing.assert_array_equal(R, random_control(200, 100, seed=3))
+    poses = np.random.default_rng(0).uniform(-1, 1, (200, 3))
+    res = rsa(representation_rdm(R), pose_rdm(poses))
+    assert abs(res.mean_rho) < 0.03
+    assert res.fraction_significant < 0.02
+
+
+@pytest.mark.parametrize("D, P, match", [
+    (np.zeros((4, 4)), np.zeros((5, 5)), "same samples"),
+    (np.zeros((4, 3)), np.zeros((4, 3)), "square"),
+    (np.zeros((2, 2)), np.zeros((2, 2)), "at least 3"),
+    (np.full((4, 4), np.nan), np.ones((4, 4)), "NaN"),
+    (np.zeros(4), np.zeros(4), "2-D"),
+])
+def test_bad_input_refused(D, P, match):
+    with pytest.raises(ValueError, match=match):
+        rsa(D, P)
+
+
+def test_constant_rows_refused():
+    rng = np.random.default_rng(0)
+    D = rng.random((5, 5))
+    P = rng.random((5, 5))
+    D[2] = 0.5
+    with pytest.raises(ValueError, match="D has 1 constant row.*index 2"):
+        rsa(D, P)
+    with pytest.raises(ValueError, match="constant off the diagonal"):
+        rsa(np.ones((4, 4)), np.ones((4, 4)) + np.eye(4), method="matrix")
+
+
+def test_other_refusals(rdms):
+    D, P = rdms
+    with pytest.raises(ValueError, match="method must be one of"):
+        rsa(D, P, method="kendall")
+    with pytest.raises(ValueError, match="alpha"):
+        rsa(D, P, alpha=1.5)
+    A = np.random.default_rng(0).random((5, 5))
+    with pytest.raises(ValueError, match="symmetric"):
+        rsa(A, A.T @ A, method="matrix")

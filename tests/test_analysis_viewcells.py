@@ -1,0 +1,127 @@
+import numpy as np
+import pytest
+
+from multipred.analysis import ViewCellMemory, pose_distance, representation_distance
+from multipred.data.synthetic import make_synthetic
+
+
+def _hand_case():
+    X = np.array([[0.0, 0.0], [1.0, 0.0], [0.05, 0.0], [1.02, 0.0], [3.0, 0.0]])
+    poses = np.array([[0, 0, 0], [5, 0, 0], [0.1, 0, 0], [9, 0, 0], [2, 2, 0]], dtype=float)
+    return X, poses
+
+
+def test_hand_computed_sequence():
+    X, poses = _hand_case()
+    out = ViewCellMemory(threshold=0.1, metric="euclidean", pose_threshold=0.2).run(X, poses)
+    np.testing.assert_array_equal(out.cell, [0, 1, 0, 1, 2])
+    np.testing.assert_array_equal(out.is_relocalisation, [False, False, True, True, False])
+    np.testing.assert_array_equal(out.matched_cell, [-1, -1, 0, 1, -1])
+    np.testing.assert_allclose(out.distance, [np.inf, 1.0, 0.05, 0.02, 2.0])
+    np.testing.assert_array_equal(out.cell_samples, [0, 1, 4])
+    np.testing.assert_allclose(out.matched_pose[2], poses[0])
+    assert np.all(np.isnan(out.matched_pose[[0, 1, 4]]))
+    # sample 2 matched a pose 0.1 m away (correct), sample 3 one 4 m away (wrong)
+    np.testing.assert_allclose(out.match_error[[2, 3]], [0.1, 4.0])
+    assert out.loop_closure_quality() == pytest.approx(0.5)
+    assert out.loop_closure_quality(pose_threshold=5.0) == pytest.approx(1.0)
+    np.testing.assert_array_equal(out.cross_set_relocalisations([0, 2]), [[0, 0], [2, 0]])
+
+
+def test_threshold_is_strict():
+    X = np.array([[0.0], [0.1]])
+    out = ViewCellMemory(threshold=0.1, metric="euclidean").run(X, np.zeros((2, 3)))
+    assert out.n_cells == 2  # distance equal to the threshold: novel
+
+
+@pytest.mark.parametrize("metric", ["correlation", "cosine", "euclidean"])
+def test_streaming_equals_batch(metric):
+    data, poses = make_synthetic(150, seed=1)
+    Z = data["visual"]
+    thr = {"correlation": 0.1, "cosine": 0.02, "euclidean": 1.0}[metric]
+    batch = ViewCellMemory(thr, metric).run(Z, poses)
+    mem = ViewCellMemory(thr, metric)
+    events = [mem.observe(z, p) for z, p in zip(Z, poses, strict=True)]
+    stream = mem.result()
+    assert 5 < batch.n_cells < 150 and batch.relocalisations.size > 5  # both kinds happen
+    for name in ("cell", "is_relocalisation", "matched_cell", "distance", "cell_samples",
+                 "cell_poses", "poses"):
+        np.testing.assert_array_equal(getattr(stream, name), getattr(batch, name), err_msg=name)
+    np.testing.assert_array_equal(stream.matched_pose, batch.matched_pose)
+    assert [e.cell for e in events] == batch.cell.tolist()
+    # continuing a run after streaming part of it gives the same as one run
+    mem2 = ViewCellMemory(thr, metric)
+    for z, p in zip(Z[:40], poses[:40], strict=True):
+        mem2.observe(z, p)
+    cont = mem2.run(Z[40:], poses[40:], reset=False)
+    np.testing.assert_array_equal(cont.cell, batch.cell)
+
+
+def test_brute_force_oracle():
+    """Re-derive every decision from the full distance matrix."""
+    data, poses = make_synthetic(120, seed=4)
+    Z = data["tactile"]
+    thr = 0.05
+    out = ViewCellMemory(thr).run(Z, poses)
+    D = representation_distance(Z, metric="correlation", dtype=np.float64)
+    cells = []
+    for i in range(Z.shape[0]):
+        if cells:
+            d = D[i, cells]
+            j = int(np.argmin(d))
+            if d[j] < thr:
+                assert out.is_relocalisation[i] and out.matched_cell[i] == j
+                assert out.distance[i] == pytest.approx(d[j], abs=1e-9)
+                continue
+        assert not out.is_relocalisation[i]
+        cells.append(i)
+    np.testing.assert_array_equal(out.cell_samples, cells)
+
+
+def test_precomputed_matches_representation_metric():
+    X, poses = _hand_case()
+    D = representation_distance(X, metric="euclidean", dtype=np.float64)
+    a = ViewCellMemory(0.1, "euclidean").run(X, poses)
+    b = ViewCellMemory(0.1, "precomputed").run(D, poses)
+    np.testing.assert_array_equal(a.cell, b.cell)
+    np.testing.assert_allclose(a.distance, b.distance)
+    mem = ViewCellMemory(0.1, "precomputed")
+    for i in range(5):
+        mem.observe(D[i, :i], poses[i])  # only the distances to earlier samples
+    np.testing.assert_array_equal(mem.result().cell, a.cell)
+    cross = pose_distance(poses)
+    assert cross.shape == (5, 5)
+
+
+def test_no_relocalisation_quality_is_nan():
+    out = ViewCellMemory(0.01, "euclidean").run(np.eye(3), np.zeros((3, 3)))
+    assert np.isnan(out.loop_closure_quality())
+
+
+def test_refusals():
+    X, poses = _hand_case()
+    with pytest.raises(ValueError, match="same number of samples"):
+        ViewCellMemory(0.1, "euclidean").run(X, poses[:3])
+    with pytest.raises(ValueError, match="NaN"):
+        ViewCellMemory(0.1, "euclidean").run(np.full((3, 2), np.nan), poses[:3])
+    with pytest.raises(ValueError, match="threshold"):
+        ViewCellMemory(0.0)
+    with pytest.raises(ValueError, match="metric must be one of"):
+        ViewCellMemory(0.1, "hamming")
+    mem = ViewCellMemory(0.1)
+    with pytest.raises(ValueError, match="sample 0 is constant"):
+        mem.observe(np.ones(4), np.zeros(3))
+    mem.observe(np.arange(4.0), np.zeros(3))
+    with pytest.raises(ValueError, match="has 5 features"):
+        mem.observe(np.arange(5.0), np.zeros(3))
+    with pytest.raises(ValueError, match="3 features"):
+        mem.observe(np.arange(4.0), np.zeros(2))
+    pre = ViewCellMemory(0.1, "precomputed")
+    pre.observe(np.zeros(0), np.zeros(3))
+    with pytest.raises(ValueError, match="distances to the 1 previously observed"):
+        pre.observe(np.zeros(0), np.zeros(3))
+    with pytest.raises(ValueError, match="at least 4 columns"):
+        ViewCellMemory(0.1, "precomputed").run(np.zeros((5, 3)), poses)
+    out = ViewCellMemory(0.1, "euclidean").run(X, poses)
+    with pytest.raises(ValueError, match="set_starts"):
+        out.cross_set_relocalisations([1, 3])
