@@ -1,8 +1,16 @@
 import numpy as np
 import pytest
 
-from multipred.analysis import (dropout_conditions, mean_mse, per_sample_mse, pose_rdm,
-                                reconstruction_mse, representation_rdm, rsa, score_dropout)
+from multipred.analysis import (
+    dropout_conditions,
+    mean_mse,
+    per_sample_mse,
+    pose_rdm,
+    reconstruction_mse,
+    representation_rdm,
+    rsa,
+    score_dropout,
+)
 from multipred.data.synthetic import make_synthetic
 
 
@@ -32,16 +40,15 @@ def test_reconstruction_mse_dict():
 def test_dropout_conditions():
     assert dropout_conditions(["visual", "tactile"]) == {
         "both": ("visual", "tactile"), "visual": ("visual",), "tactile": ("tactile",)}
-    assert list(dropout_conditions(["a", "b", "c"]))[0] == "all"
+    assert next(iter(dropout_conditions(["a", "b", "c"]))) == "all"
     assert dropout_conditions(["a"]) == {"all": ("a",)}
 
 
 class FakeModel:
     """Concatenates the given modalities, zero-filling missing ones (like JMVAE-zero)."""
 
-    dims = {"visual": 120, "tactile": 24}
-
     def __init__(self):
+        self.dims = {"visual": 120, "tactile": 24}
         self.calls = []
 
     def transform(self, data):

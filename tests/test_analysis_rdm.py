@@ -2,9 +2,15 @@ import numpy as np
 import pytest
 from scipy.spatial.distance import cdist, pdist, squareform
 
-from multipred.analysis import (paired_pose_distance, pose_distance, pose_rdm,
-                                representation_distance, representation_rdm, wrap_angle)
-from multipred.analysis import _common
+from multipred.analysis import (
+    _common,
+    paired_pose_distance,
+    pose_distance,
+    pose_rdm,
+    representation_distance,
+    representation_rdm,
+    wrap_angle,
+)
 
 
 @pytest.fixture

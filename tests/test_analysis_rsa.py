@@ -2,9 +2,15 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from multipred.analysis import (pose_rdm, random_control, representation_rdm, rho_critical,
-                                rsa, spearman_p)
-from multipred.analysis import _common
+from multipred.analysis import (
+    _common,
+    pose_rdm,
+    random_control,
+    representation_rdm,
+    rho_critical,
+    rsa,
+    spearman_p,
+)
 from multipred.analysis.ranks import rank_rows
 from multipred.data.synthetic import make_synthetic
 
