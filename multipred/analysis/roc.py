@@ -217,6 +217,17 @@ def _check_thresholds(thresholds) -> np.ndarray:
     return t
 
 
+def sweep_counts(distance: np.ndarray, true: np.ndarray, thresholds: np.ndarray):
+    """TP and FP counts at every threshold: candidates with ``distance < threshold``.
+
+    One sort of each class and one ``searchsorted``: ``O((n + k) log n)`` for n candidates and
+    k thresholds. FN and TN follow as ``n_true - TP`` and ``n_false - FP``.
+    """
+    tp = np.searchsorted(np.sort(distance[true]), thresholds, side="left").astype(np.int64)
+    fp = np.searchsorted(np.sort(distance[~true]), thresholds, side="left").astype(np.int64)
+    return tp, fp
+
+
 def place_recognition_roc(Z_query, poses_query, Z_ref=None, poses_ref=None, *,
                           pose_threshold: float = 0.2, thresholds=None,
                           metric: str = "correlation", rot_scale: float = 0.3,
@@ -265,8 +276,7 @@ def place_recognition_roc(Z_query, poses_query, Z_ref=None, poses_ref=None, *,
         raise ValueError(f"{kind} query's candidate match is within pose_threshold="
                          f"{pose_threshold}: the ROC needs both True and False candidates; "
                          f"choose another pose_threshold")
-    tp = np.searchsorted(np.sort(cd[true]), thr, side="left").astype(np.int64)
-    fp = np.searchsorted(np.sort(cd[~true]), thr, side="left").astype(np.int64)
+    tp, fp = sweep_counts(cd, true, thr)
     return ROCResult(thresholds=thr, tp=tp, fp=fp, fn=n_true - tp, tn=(true.size - n_true) - fp,
                      candidate=cand, candidate_distance=cd, candidate_pose_distance=cpd,
                      has_match=np.any(PD < pose_threshold, axis=1),
