@@ -1,8 +1,13 @@
 import numpy as np
 import pytest
 
-from multipred._validation import (check_array, check_data, check_positive_float,
-                                   check_positive_int, n_samples)
+from multipred._validation import (
+    check_array,
+    check_data,
+    check_positive_float,
+    check_positive_int,
+    n_samples,
+)
 
 
 def test_check_data_accepts_and_orders_by_known():
