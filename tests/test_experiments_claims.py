@@ -18,7 +18,7 @@ def _model(rho, frac, vis_mse=0.01, tac_mse=0.02, n=40, sets=("test1", "test2"))
 
 
 def _paperlike():
-    same = lambda v: {c: v for c in CONDITIONS}  # noqa: E731
+    same = lambda v: {c: v for c in CONDITIONS}
     return {
         "multipred": _model(same(0.3), same(0.7), vis_mse=0.01, tac_mse=0.05),
         "jmvae-zero": _model({"both": 0.14, "visual": 0.14, "tactile": 0.04},

@@ -10,7 +10,7 @@ import pytest
 pytest.importorskip("pybullet")
 pytest.importorskip("torch")
 
-from multipred.experiments import RunResults, reproduce  # noqa: E402
+from multipred.experiments import RunResults, reproduce
 
 SCALE, EPOCHS = 0.05, 4
 

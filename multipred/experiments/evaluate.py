@@ -26,7 +26,7 @@ def condition_inputs(inputs: dict, condition: str) -> dict:
 
 def _summary(res) -> dict:
     return {"mean_rho": float(res.mean_rho), "fraction_significant": float(res.fraction_significant),
-            "n": int(len(res.rho))}
+            "n": len(res.rho)}
 
 
 def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str):
@@ -49,7 +49,7 @@ def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str
     arrays : dict
         Named arrays for figures and notebooks (representations, per-sample rho and MSE).
     """
-    from multipred.analysis import pose_rdm, representation_rdm, rsa
+    from multipred.analysis import per_sample_mse, pose_rdm, representation_rdm, rsa
 
     metrics: dict = {"rsa": {}, "reconstruction": {}}
     arrays: dict[str, np.ndarray] = {}
@@ -75,11 +75,12 @@ def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str
             if recon is not None:
                 rec = entry.reconstruct(sub)
                 for m in profile.modalities:
-                    err = np.mean((np.asarray(rec[m], np.float64) - inputs[m]) ** 2, axis=1)
+                    err = per_sample_mse(inputs[m], rec[m], name=m)
                     recon[m].append(err)
                     arrays[f"mse/{set_name}/{cond}/{m}"] = err
                     if set_name == next(iter(tests)):  # a few examples for figures 10 and 11
                         arrays[f"recon/{set_name}/{cond}/{m}"] = np.asarray(rec[m][:4], np.float32)
+                        arrays[f"input/{set_name}/{m}"] = np.asarray(inputs[m][:4], np.float32)
         rho = np.concatenate(pooled_rho)
         p = np.concatenate(pooled_p)
         metrics["rsa"][cond] = {
@@ -98,58 +99,61 @@ def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str
     return metrics, arrays
 
 
+ROC_FIELDS = ("thresholds", "tp", "fp", "fn", "tn", "candidate", "candidate_distance",
+              "candidate_pose_distance", "has_match")
+VIEWCELL_FIELDS = ("cell", "is_relocalisation", "matched_cell", "matched_pose", "distance",
+                   "poses", "cell_poses", "cell_samples")
+
+
 def _sim_place_recognition(entry, tests, poses, profile, arrays) -> dict:
     """View-cell memory over the test sets in sequence and the ROC between sets 2 and 3."""
-    from multipred.analysis import ViewCellMemory, place_recognition_roc
+    from multipred.analysis import ViewCellMemory, place_recognition_roc, pose_distance
 
     out: dict = {}
     names = list(tests)
     if "test2" in tests and "test3" in tests:
         d23 = entry.distances(tests["test2"], tests["test3"], tags=("test2", "test3"))
-        roc = place_recognition_roc(distances=d23, poses_query=poses["test2"],
-                                    poses_ref=poses["test3"],
-                                    pose_threshold=profile.pose_threshold,
+        roc = place_recognition_roc(d23, poses["test2"], None, poses["test3"],
+                                    metric="precomputed", pose_threshold=profile.pose_threshold,
                                     thresholds=np.linspace(0.001, 1, profile.n_thresholds))
-        out["roc_2_3"] = {k: _num(getattr(roc, k)) for k in
-                          ("auc", "best_threshold", "precision", "recall", "f1", "pr_auc",
-                           "recall_at_100_precision")}
+        out["roc_2_3"] = {k: _num(v) if isinstance(v, float) else v
+                          for k, v in roc.summary().items()}
         out["roc_2_3"]["confusion"] = np.asarray(roc.confusion).tolist()
-        arrays["roc/tpr"] = np.asarray(roc.tpr)
-        arrays["roc/fpr"] = np.asarray(roc.fpr)
-        arrays["roc/d23"] = np.asarray(d23, np.float32)
+        for f in ROC_FIELDS:
+            arrays[f"roc/{f}"] = np.asarray(getattr(roc, f))
+        arrays["roc/distances"] = np.asarray(d23, np.float32)
+        arrays["roc/pose_distances"] = np.asarray(
+            pose_distance(poses["test2"], poses["test3"]), np.float32)
+    threshold = profile.viewcell_threshold
+    if threshold is None:
+        threshold = (out.get("roc_2_3") or {}).get("best_threshold") or 0.3
+    pose = np.concatenate([poses[s] for s in names])
+    starts = np.cumsum([0] + [len(poses[s]) for s in names])[:-1]
     z_all = [arrays.get(f"z/{s}/both") for s in names]
     if all(z is not None for z in z_all):
-        threshold = profile.viewcell_threshold
-        if threshold is None:
-            threshold = out.get("roc_2_3", {}).get("best_threshold") or 0.3
-        z = np.concatenate(z_all)
-        pose = np.concatenate([poses[s] for s in names])
-        labels = np.concatenate([np.full(len(poses[s]), i) for i, s in enumerate(names)])
-        mem = ViewCellMemory(threshold=float(threshold), pose_threshold=profile.pose_threshold)
-        res = mem.run(z, pose)
-        cell = np.asarray(res.cell)
-        reloc = np.asarray(res.is_relocalisation, bool)
-        matched = np.asarray(res.matched)
-        cell_set = np.full(cell.max() + 1, -1)
-        for i in range(len(cell)):  # the set in which each cell was created
-            if not reloc[i]:
-                cell_set[cell[i]] = labels[i]
-        closures = np.zeros((len(names), len(names)), int)
-        for i in np.flatnonzero(reloc):
-            closures[labels[i], cell_set[matched[i]]] += 1
-        arrays["viewcell/cell"] = cell
-        arrays["viewcell/reloc"] = reloc
-        arrays["viewcell/matched"] = matched
-        arrays["viewcell/labels"] = labels
-        out["viewcells"] = {
-            "threshold": float(threshold),
-            "n_cells": int(cell.max() + 1),
-            "n_relocalisations": int(reloc.sum()),
-            "loop_closure_quality": _num(res.loop_closure_quality),
-            "closures": {f"{names[a]}->{names[b]}": int(closures[a, b])
-                         for a in range(len(names)) for b in range(len(names))
-                         if a != b and closures[a, b]},
-        }
+        mem = ViewCellMemory(threshold=float(threshold), metric="correlation",
+                             pose_threshold=profile.pose_threshold)
+        res = mem.run(np.concatenate(z_all), pose)
+    else:  # a model that only gives distances: the memory reads the within-sequence matrix
+        everything = {m: np.concatenate([tests[s][m] for s in names]) for m in tests[names[0]]}
+        d_all = entry.distances(everything, everything, tags=("all", "all"))
+        mem = ViewCellMemory(threshold=float(threshold), metric="precomputed",
+                             pose_threshold=profile.pose_threshold)
+        res = mem.run(d_all, pose)
+    for f in VIEWCELL_FIELDS:
+        arrays[f"viewcell/{f}"] = np.asarray(getattr(res, f))
+    arrays["viewcell/set_starts"] = starts
+    closures = res.cross_set_relocalisations(starts)
+    out["viewcells"] = {
+        "threshold": float(threshold),
+        "n_cells": int(res.n_cells),
+        "n_relocalisations": int(np.count_nonzero(res.is_relocalisation)),
+        "loop_closure_quality": _num(res.loop_closure_quality()),
+        "closures": {f"{names[a]}->{names[b]}": int(closures[a, b])
+                     for a in range(len(names)) for b in range(len(names))
+                     if a != b and closures[a, b]},
+        "within_set": {names[a]: int(closures[a, a]) for a in range(len(names))},
+    }
     return out
 
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from multipred._io import load_npz, save_npz
+from multipred._io import save_npz
 from multipred.experiments.cache import StageCache
 from multipred.experiments.models import MODEL_NAMES, make_entry
 from multipred.experiments.profiles import SUITES, Profile, get_profile
