@@ -73,7 +73,7 @@ def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str
             arrays[f"rho/{set_name}/{cond}"] = np.asarray(res.rho)
             arrays[f"p/{set_name}/{cond}"] = np.asarray(res.p)
             if recon is not None:
-                rec = entry.reconstruct(sub)
+                rec = entry.reconstruct(sub, z=z)
                 for m in profile.modalities:
                     err = per_sample_mse(inputs[m], rec[m], name=m)
                     recon[m].append(err)

@@ -69,7 +69,8 @@ class _Entry:
         return correlation_distances(self.represent(query, tags[0]),
                                      self.represent(reference, tags[1]))
 
-    def reconstruct(self, inputs: dict) -> dict | None:
+    def reconstruct(self, inputs: dict, z: np.ndarray | None = None) -> dict | None:
+        """Every modality rebuilt from ``inputs`` (``z``: their representations, if known)."""
         return None
 
 
@@ -109,7 +110,9 @@ class MultiPredEntry(_Entry):
         cfg = self.profile.pcn
         return self.model.transform(inputs, max_iter=cfg["max_iter"], tol=cfg["tol"])
 
-    def reconstruct(self, inputs):
+    def reconstruct(self, inputs, z=None):
+        if z is not None:  # the network's own generative path from the inferred latent
+            return self.model.decode(z)
         cfg = self.profile.pcn
         return self.model.reconstruct(inputs, max_iter=cfg["max_iter"], tol=cfg["tol"])
 
@@ -149,7 +152,7 @@ class JMVAEEntry(_Entry):
     def represent(self, inputs, tag=""):
         return self.model.transform(inputs)
 
-    def reconstruct(self, inputs):
+    def reconstruct(self, inputs, z=None):
         return self.model.reconstruct(inputs)
 
 
