@@ -1,0 +1,336 @@
+"""Arenas: walls, partitions and objects as vertical prisms, their 2-D geometry and their bodies.
+
+Every piece of an arena is a box or an upright cylinder standing on the floor. The same
+description builds the pybullet world (one multi-link static body plus a floor) and answers
+2-D questions in pure NumPy (distance to the nearest piece, free space, inside the boundary),
+which the behaviour uses to choose reachable orient targets and the tests use as an oracle.
+
+Coordinates: metres, x east, y north, z up; the floor is z = 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+BLACK = (0.06, 0.06, 0.06, 1.0)
+WHITE = (0.95, 0.95, 0.95, 1.0)
+GREY_FLOOR = (0.55, 0.55, 0.55, 1.0)
+BLUE_PARTITION = (0.20, 0.33, 0.80, 1.0)
+COLOURS = {
+    "red": (0.85, 0.10, 0.10, 1.0), "green": (0.10, 0.70, 0.15, 1.0),
+    "blue": (0.10, 0.25, 0.90, 1.0), "yellow": (0.95, 0.85, 0.10, 1.0),
+    "magenta": (0.85, 0.10, 0.80, 1.0), "cyan": (0.10, 0.80, 0.85, 1.0),
+    "orange": (0.95, 0.50, 0.05, 1.0), "purple": (0.45, 0.15, 0.70, 1.0),
+}
+WALL_THICKNESS = 0.05
+WALL_HEIGHT = 0.6
+OBJECT_HEIGHT = 0.6
+
+
+@dataclass(frozen=True)
+class Piece:
+    """A box (``size`` = full x, y lengths, rotated by ``yaw``) or a cylinder (``radius``)."""
+
+    kind: str
+    x: float
+    y: float
+    height: float
+    rgba: tuple
+    role: str = "object"
+    size: tuple = (0.0, 0.0)
+    yaw: float = 0.0
+    radius: float = 0.0
+
+    def to_dict(self) -> dict:
+        d = {"kind": self.kind, "x": round(self.x, 6), "y": round(self.y, 6),
+             "height": self.height, "rgba": list(self.rgba), "role": self.role}
+        if self.kind == "box":
+            d.update(size=[round(s, 6) for s in self.size], yaw=round(self.yaw, 6))
+        else:
+            d.update(radius=self.radius)
+        return d
+
+
+def box(x, y, sx, sy, rgba, *, yaw=0.0, height=OBJECT_HEIGHT, role="object") -> Piece:
+    """A box of footprint ``sx`` x ``sy`` metres centred at (x, y)."""
+    return Piece("box", float(x), float(y), float(height), tuple(rgba), role,
+                 size=(float(sx), float(sy)), yaw=float(yaw))
+
+
+def cylinder(x, y, radius, rgba, *, height=OBJECT_HEIGHT, role="object") -> Piece:
+    """An upright cylinder of ``radius`` metres centred at (x, y)."""
+    return Piece("cylinder", float(x), float(y), float(height), tuple(rgba), role,
+                 radius=float(radius))
+
+
+def wall(x0, y0, x1, y1, rgba, *, height=WALL_HEIGHT, role="wall",
+         thickness=WALL_THICKNESS, overlap=0.0) -> Piece:
+    """A straight wall from (x0, y0) to (x1, y1)."""
+    length = float(np.hypot(x1 - x0, y1 - y0)) + overlap
+    yaw = float(np.arctan2(y1 - y0, x1 - x0))
+    return box((x0 + x1) / 2, (y0 + y1) / 2, length, thickness, rgba, yaw=yaw, height=height,
+               role=role)
+
+
+@dataclass
+class Arena:
+    """A floor, a boundary and the pieces standing on it.
+
+    Parameters
+    ----------
+    name : str
+        Arena name (``"physical"`` or ``"sim"``) and ``layout`` its object arrangement.
+    boundary : tuple
+        ``("ellipse", a, b)`` (semi-axes, centred at the origin) or
+        ``("rect", xmin, xmax, ymin, ymax)``: the region the robot must stay in.
+    pieces : list of Piece
+    """
+
+    name: str
+    layout: str
+    boundary: tuple
+    pieces: list = field(default_factory=list)
+    floor_rgba: tuple = GREY_FLOOR
+
+    # -- description --------------------------------------------------------------------------
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(xmin, xmax, ymin, ymax) of the boundary."""
+        if self.boundary[0] == "ellipse":
+            a, b = self.boundary[1:]
+            return (-a, a, -b, b)
+        return tuple(self.boundary[1:])
+
+    def to_dict(self) -> dict:
+        """JSON-able description (stored in every recorded Dataset's meta)."""
+        return {"name": self.name, "layout": self.layout, "boundary": list(self.boundary),
+                "pieces": [p.to_dict() for p in self.pieces]}
+
+    # -- 2-D geometry -----------------------------------------------------------------------
+    def _arrays(self):
+        if getattr(self, "_cache", None) is None:
+            boxes = [p for p in self.pieces if p.kind == "box"]
+            cyl = [p for p in self.pieces if p.kind == "cylinder"]
+            self._cache = (
+                np.array([[p.x, p.y] for p in boxes]).reshape(-1, 2),
+                np.array([p.yaw for p in boxes]),
+                np.array([p.size for p in boxes]).reshape(-1, 2) / 2.0,
+                np.array([[p.x, p.y] for p in cyl]).reshape(-1, 2),
+                np.array([p.radius for p in cyl]),
+            )
+        return self._cache
+
+    def distance(self, points) -> np.ndarray:
+        """2-D distance from each point to the nearest piece (negative inside a piece)."""
+        pts = np.atleast_2d(np.asarray(points, dtype=np.float64))[:, :2]
+        bc, byaw, bh, cc, cr = self._arrays()
+        best = np.full(len(pts), np.inf)
+        if len(bc):
+            d = pts[:, None, :] - bc[None]
+            c, s = np.cos(byaw), np.sin(byaw)
+            lx = np.abs(d[..., 0] * c + d[..., 1] * s) - bh[:, 0]
+            ly = np.abs(-d[..., 0] * s + d[..., 1] * c) - bh[:, 1]
+            outside = np.hypot(np.maximum(lx, 0), np.maximum(ly, 0))
+            inside = np.minimum(np.maximum(lx, ly), 0)
+            best = np.minimum(best, (outside + inside).min(axis=1))
+        if len(cc):
+            d = np.hypot(pts[:, None, 0] - cc[None, :, 0], pts[:, None, 1] - cc[None, :, 1]) - cr
+            best = np.minimum(best, d.min(axis=1))
+        return best
+
+    def inside(self, points) -> np.ndarray:
+        """True for points inside the boundary."""
+        pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        if self.boundary[0] == "ellipse":
+            a, b = self.boundary[1:]
+            return (pts[:, 0] / a) ** 2 + (pts[:, 1] / b) ** 2 < 1.0
+        xmin, xmax, ymin, ymax = self.boundary[1:]
+        return ((pts[:, 0] > xmin) & (pts[:, 0] < xmax) & (pts[:, 1] > ymin)
+                & (pts[:, 1] < ymax))
+
+    def is_free(self, points, margin: float = 0.0) -> np.ndarray:
+        """True for points inside the boundary and at least ``margin`` from every piece."""
+        return self.inside(points) & (self.distance(points) >= margin)
+
+    # -- pybullet -------------------------------------------------------------------------------
+    def build(self, client: int) -> tuple[int, int]:
+        """Create the floor and a static multi-link body holding every piece in ``client``.
+
+        Returns ``(world_body, floor_body)``.
+        """
+        from simulation._pb import pybullet
+
+        p = pybullet()
+        xmin, xmax, ymin, ymax = self.bounds
+        half = [(xmax - xmin) / 2 + 3.0, (ymax - ymin) / 2 + 3.0, 0.01]
+        floor_c = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=client)
+        floor_v = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=self.floor_rgba,
+                                      physicsClientId=client)
+        floor = p.createMultiBody(0, floor_c, floor_v,
+                                  [(xmin + xmax) / 2, (ymin + ymax) / 2, -0.01],
+                                  physicsClientId=client)
+        cols, vis, pos, orn = [], [], [], []
+        for piece in self.pieces:
+            if piece.kind == "box":
+                he = [piece.size[0] / 2, piece.size[1] / 2, piece.height / 2]
+                cols.append(p.createCollisionShape(p.GEOM_BOX, halfExtents=he,
+                                                   physicsClientId=client))
+                vis.append(p.createVisualShape(p.GEOM_BOX, halfExtents=he, rgbaColor=piece.rgba,
+                                               physicsClientId=client))
+            else:
+                cols.append(p.createCollisionShape(p.GEOM_CYLINDER, radius=piece.radius,
+                                                   height=piece.height, physicsClientId=client))
+                vis.append(p.createVisualShape(p.GEOM_CYLINDER, radius=piece.radius,
+                                               length=piece.height, rgbaColor=piece.rgba,
+                                               physicsClientId=client))
+            pos.append([piece.x, piece.y, piece.height / 2])
+            orn.append(p.getQuaternionFromEuler([0, 0, piece.yaw]))
+        n = len(cols)
+        world = p.createMultiBody(
+            0, -1, -1, [0, 0, 0], linkMasses=[0] * n, linkCollisionShapeIndices=cols,
+            linkVisualShapeIndices=vis, linkPositions=pos, linkOrientations=orn,
+            linkInertialFramePositions=[[0, 0, 0]] * n,
+            linkInertialFrameOrientations=[[0, 0, 0, 1]] * n, linkParentIndices=[0] * n,
+            linkJointTypes=[p.JOINT_FIXED] * n, linkJointAxis=[[0, 0, 1]] * n,
+            physicsClientId=client)
+        return world, floor
+
+    def draw(self, ax, *, alpha: float = 1.0):
+        """Draw the arena from above onto a matplotlib ``ax`` (walls, partitions, objects)."""
+        from matplotlib.patches import Circle, Polygon
+
+        for piece in self.pieces:
+            face = piece.rgba[:3]
+            edge = "k" if piece.role == "object" else face
+            if piece.kind == "box":
+                hx, hy = piece.size[0] / 2, piece.size[1] / 2
+                c, s = np.cos(piece.yaw), np.sin(piece.yaw)
+                corners = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+                rot = corners @ np.array([[c, s], [-s, c]]) + [piece.x, piece.y]
+                ax.add_patch(Polygon(rot, closed=True, fc=face, ec=edge, lw=0.5, alpha=alpha))
+            else:
+                ax.add_patch(Circle((piece.x, piece.y), piece.radius, fc=face, ec=edge, lw=0.5,
+                                    alpha=alpha))
+        xmin, xmax, ymin, ymax = self.bounds
+        ax.set_xlim(xmin - 0.6, xmax + 0.6)
+        ax.set_ylim(ymin - 0.6, ymax + 0.6)
+        ax.set_aspect("equal")
+        ax.set_facecolor(self.floor_rgba[:3])
+        return ax
+
+
+# ---------------------------------------------------------------------------------------------
+# the physical arena: a 5 m x 3 m ellipse, 0.6 m walls, blue partitions beyond, black objects
+
+PHYSICAL_A, PHYSICAL_B = 2.5, 1.5  # semi-axes (m): 5 m x 3 m
+_K = BLACK
+PHYSICAL_LAYOUTS = {
+    "train": [box(-1.3, 0.3, 0.5, 0.5, _K), cylinder(0.2, -0.6, 0.2, _K),
+              box(1.2, 0.5, 0.4, 0.6, _K, yaw=0.5), cylinder(-0.2, 0.8, 0.15, _K),
+              box(0.9, -0.8, 0.4, 0.4, _K, yaw=0.3)],
+    "test1": [box(-1.0, -0.5, 0.5, 0.5, _K, yaw=0.4), cylinder(0.6, 0.5, 0.2, _K),
+              box(1.5, -0.3, 0.4, 0.4, _K)],
+    "test2": [cylinder(-1.2, 0.4, 0.25, _K), cylinder(1.0, -0.4, 0.2, _K),
+              box(0.0, 0.6, 0.6, 0.4, _K)],
+    "test3": [box(-0.5, -0.6, 0.4, 0.6, _K, yaw=-0.6), box(0.8, 0.7, 0.5, 0.5, _K),
+              cylinder(1.6, -0.3, 0.15, _K), cylinder(-1.6, 0.3, 0.2, _K)],
+    "test4": [box(0.0, 0.0, 0.6, 0.6, _K, yaw=0.8), cylinder(-1.4, -0.5, 0.2, _K),
+              cylinder(1.4, 0.6, 0.2, _K)],
+}
+
+
+def physical_arena(layout: str = "train", *, n_segments: int = 48) -> Arena:
+    """The physical arena with one of its object layouts (``"train"``, ``"test1"``..``"test4"``)."""
+    if layout not in PHYSICAL_LAYOUTS:
+        raise ValueError(f"layout must be one of {sorted(PHYSICAL_LAYOUTS)}, got {layout!r}")
+    a, b, t = PHYSICAL_A, PHYSICAL_B, WALL_THICKNESS
+    pieces = []
+    phi = np.linspace(0, 2 * np.pi, n_segments + 1)
+    ex, ey = (a + t / 2) * np.cos(phi), (b + t / 2) * np.sin(phi)
+    for i in range(n_segments):
+        pieces.append(wall(ex[i], ey[i], ex[i + 1], ey[i + 1], WHITE, overlap=0.04))
+    m = 0.6  # the partitions stand 0.6 m beyond the ends of the ellipse
+    corners = [(-a - m, -b - m), (a + m, -b - m), (a + m, b + m), (-a - m, b + m)]
+    for (x0, y0), (x1, y1) in zip(corners, corners[1:] + corners[:1]):
+        pieces.append(wall(x0, y0, x1, y1, BLUE_PARTITION, height=1.5, role="partition",
+                           overlap=0.05))
+    pieces.extend(PHYSICAL_LAYOUTS[layout])
+    return Arena("physical", layout, ("ellipse", a, b), pieces)
+
+
+# ---------------------------------------------------------------------------------------------
+# the simulated arena: four interconnected 5 m x 3 m quadrants, alternate black/white walls
+
+SIM_X, SIM_Y = 5.0, 3.0  # half extents: x in [-5, 5], y in [-3, 3]
+#: openings (doorways) between quadrants: (axis, fixed coordinate, from, to)
+SIM_OPENINGS = [("x", 0.0, -2.1, -1.0),   # SW <-> SE, in the wall x = 0
+                ("x", 0.0, 1.0, 2.1),     # NW <-> NE
+                ("y", 0.0, -3.1, -2.0),   # SW <-> NW, in the wall y = 0
+                ("y", 0.0, 2.0, 3.1)]     # SE <-> NE
+#: the quadrants as (xmin, xmax, ymin, ymax)
+QUADRANTS = {"SW": (-5.0, 0.0, -3.0, 0.0), "SE": (0.0, 5.0, -3.0, 0.0),
+             "NW": (-5.0, 0.0, 0.0, 3.0), "NE": (0.0, 5.0, 0.0, 3.0)}
+_C = COLOURS
+SIM_OBJECTS = [
+    # SW: red and yellow
+    box(-3.6, -1.6, 0.6, 0.6, _C["red"], yaw=0.3), cylinder(-1.4, -2.0, 0.25, _C["yellow"]),
+    cylinder(-2.7, -1.3, 0.2, _C["red"]), box(-4.2, -0.6, 0.4, 0.8, _C["yellow"]),
+    # SE: green and cyan
+    cylinder(1.6, -1.5, 0.3, _C["green"]), box(3.4, -2.0, 0.8, 0.4, _C["cyan"], yaw=-0.4),
+    box(3.8, -0.7, 0.5, 0.5, _C["green"]), cylinder(2.6, -1.2, 0.15, _C["cyan"]),
+    # NW: blue and orange
+    box(-1.5, 1.4, 0.5, 0.5, _C["blue"], yaw=0.7), cylinder(-3.5, 2.0, 0.25, _C["orange"]),
+    box(-4.0, 0.9, 0.6, 0.4, _C["orange"]), cylinder(-2.4, 2.3, 0.15, _C["blue"]),
+    # NE: magenta and purple
+    cylinder(2.0, 1.0, 0.3, _C["magenta"]), box(3.6, 1.8, 0.6, 0.6, _C["purple"], yaw=0.2),
+    box(1.3, 2.3, 0.8, 0.3, _C["purple"]), cylinder(4.0, 0.7, 0.2, _C["magenta"]),
+]
+
+
+def _segmented_wall(x0, y0, x1, y1, seg, start_colour):
+    """Wall pieces of about ``seg`` metres from (x0, y0) to (x1, y1), alternately black/white."""
+    length = np.hypot(x1 - x0, y1 - y0)
+    n = max(1, int(round(length / seg)))
+    xs, ys = np.linspace(x0, x1, n + 1), np.linspace(y0, y1, n + 1)
+    pieces = []
+    for i in range(n):
+        colour = (BLACK, WHITE)[(i + start_colour) % 2]
+        pieces.append(wall(xs[i], ys[i], xs[i + 1], ys[i + 1], colour))
+    return pieces
+
+
+def sim_arena(*, segment: float = 1.0) -> Arena:
+    """The simulated four-quadrant arena (10 m x 6 m) with its coloured objects."""
+    X, Y, t = SIM_X, SIM_Y, WALL_THICKNESS / 2
+    pieces = []
+    # outer walls (their inner faces on the boundary)
+    pieces += _segmented_wall(-X - 2 * t, -Y - t, X + 2 * t, -Y - t, segment, 0)
+    pieces += _segmented_wall(X + t, -Y, X + t, Y, segment, 1)
+    pieces += _segmented_wall(X + 2 * t, Y + t, -X - 2 * t, Y + t, segment, 0)
+    pieces += _segmented_wall(-X - t, Y, -X - t, -Y, segment, 1)
+    # inner walls along x = 0 and y = 0, interrupted by the openings
+    cuts_x = sorted((lo, hi) for axis, _, lo, hi in SIM_OPENINGS if axis == "x")
+    cuts_y = sorted((lo, hi) for axis, _, lo, hi in SIM_OPENINGS if axis == "y")
+    for fixed, limit, cuts in (("x", Y, cuts_x), ("y", X, cuts_y)):
+        edges = [-limit] + [v for c in cuts for v in c] + [limit]
+        for k in range(0, len(edges), 2):
+            a, b = edges[k], edges[k + 1]
+            if b - a < 0.05:
+                continue
+            if fixed == "x":
+                pieces += _segmented_wall(0.0, a, 0.0, b, segment, k // 2)
+            else:
+                pieces += _segmented_wall(a, 0.0, b, 0.0, segment, k // 2 + 1)
+    pieces += SIM_OBJECTS
+    return Arena("sim", "quadrants", ("rect", -X, X, -Y, Y), pieces)
+
+
+def get_arena(name: str, layout: str | None = None) -> Arena:
+    """``get_arena("physical", "test2")`` or ``get_arena("sim")``."""
+    if name == "physical":
+        return physical_arena(layout or "train")
+    if name == "sim":
+        return sim_arena()
+    raise ValueError(f"arena must be 'physical' or 'sim', got {name!r}")

@@ -1,0 +1,336 @@
+"""Tactile attention: the behaviour that drives the robot (after Mitchinson & Prescott 2013).
+
+Every ``decision_period`` seconds a head-centred salience map (a polar grid around the head,
+``map_radii`` x ``map_bearings``) is evaluated:
+
+``S = contact_gain * C + (t - t_last_orient) / ramp_time * U - ior_gain * I``
+
+* ``C``: whisker contacts, deposited at their contact points into a world-frame memory that
+  fades with a half-life of ``contact_half_life`` (so contacts raise salience where they are);
+* ``U``: fresh uniform noise per cell, the endogenous salience, growing with the time since the
+  last orient;
+* ``I``: inhibition of return, a world-frame memory of recent orient targets and of the places
+  the head has been (marked every ``visit_spacing`` metres of head travel), fading with a half-life of ``ior_half_life``.
+
+When the peak of ``S`` crosses ``threshold`` the robot orients: it brings its nose toward that
+point, stopping ``standoff`` metres short of it (neck yaw first, the base turning and translating
+after it). While an orient is under way only a new contact can interrupt it (a contact-only map,
+after ``interrupt_after`` seconds). Candidate points whose stand-off pose would not fit in the arena (or lies outside the
+exploration ``region``) are skipped and inhibited. Stalls (no progress for ``stall_window``
+seconds, an orient lasting over ``orient_timeout``, or no orient for ``idle_timeout``) are
+detected and recovered from by backing off along the freest direction found by ray probes, or
+turning on the spot.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from multipred.data.dataset import wrap_angle
+
+
+def _wrap(a: float) -> float:
+    """Scalar angle wrapped to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _clip(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else hi if v > hi else v
+
+
+@dataclass(frozen=True)
+class AttentionConfig:
+    """Behaviour settings (seconds, metres, radians)."""
+
+    decision_period: float = 0.1
+    map_radii: tuple = (0.25, 1.6, 10)        # from, to, count
+    map_bearings: tuple = (-2.6, 2.6, 21)     # from, to, count (radians off the nose)
+    threshold: float = 1.0
+    contact_gain: float = 1.5
+    contact_half_life: float = 0.5
+    contact_sigma: float = 0.1
+    ramp_time: float = 5.0
+    ior_gain: float = 1.0
+    interrupt_after: float = 0.5
+    ior_half_life: float = 25.0
+    ior_sigma: float = 0.3
+    ior_target: float = 1.0
+    ior_visit: float = 0.25
+    visit_spacing: float = 0.25
+    standoff: float = 0.08
+    max_speed: float = 0.25
+    max_turn: float = 1.2
+    neck_rate: float = 2.5
+    neck_limit: float = 1.4
+    grid_resolution: float = 0.1
+    stall_window: float = 1.5
+    stall_progress: float = 0.03
+    orient_timeout: float = 6.0
+    idle_timeout: float = 12.0
+
+    def to_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+
+class WorldMemory:
+    """A decaying scalar field on a world-frame grid (contacts or inhibition of return)."""
+
+    def __init__(self, bounds, resolution, sigma, half_life, cap=None, mode="add"):
+        xmin, xmax, ymin, ymax = bounds
+        pad = 1.0
+        self.x0, self.y0, self.res = xmin - pad, ymin - pad, resolution
+        nx = int(np.ceil((xmax - xmin + 2 * pad) / resolution)) + 1
+        ny = int(np.ceil((ymax - ymin + 2 * pad) / resolution)) + 1
+        self.grid = np.zeros((nx, ny))
+        r = max(1, int(np.ceil(2.5 * sigma / resolution)))
+        k = np.arange(-r, r + 1) * resolution
+        self.kernel = np.exp(-(k[:, None] ** 2 + k[None, :] ** 2) / (2 * sigma ** 2))
+        self.r, self.half_life, self.cap, self.mode = r, half_life, cap, mode
+
+    def decay(self, dt):
+        self.grid *= 0.5 ** (dt / self.half_life)
+
+    def deposit(self, points, weights):
+        nx, ny = self.grid.shape
+        for (px, py), w in zip(np.atleast_2d(points), np.atleast_1d(weights)):
+            i = int(round((px - self.x0) / self.res))
+            j = int(round((py - self.y0) / self.res))
+            i0, i1, j0, j1 = i - self.r, i + self.r + 1, j - self.r, j + self.r + 1
+            if i1 <= 0 or j1 <= 0 or i0 >= nx or j0 >= ny:
+                continue
+            ki0, kj0 = max(0, -i0), max(0, -j0)
+            ki1 = self.kernel.shape[0] - max(0, i1 - nx)
+            kj1 = self.kernel.shape[1] - max(0, j1 - ny)
+            view = self.grid[max(i0, 0):min(i1, nx), max(j0, 0):min(j1, ny)]
+            blob = w * self.kernel[ki0:ki1, kj0:kj1]
+            if self.mode == "max":
+                np.maximum(view, blob, out=view)
+            else:
+                view += blob
+                if self.cap is not None:
+                    np.minimum(view, self.cap, out=view)
+
+    def sample(self, points) -> np.ndarray:
+        nx, ny = self.grid.shape
+        i = np.clip(np.rint((points[:, 0] - self.x0) / self.res).astype(int), 0, nx - 1)
+        j = np.clip(np.rint((points[:, 1] - self.y0) / self.res).astype(int), 0, ny - 1)
+        return self.grid[i, j]
+
+
+class TactileAttention:
+    """Salience map, orienting controller and stall recovery.
+
+    Parameters
+    ----------
+    arena : simulation.arenas.Arena
+    rng : numpy.random.Generator
+    config : AttentionConfig, optional
+    base_radius, nose : float
+        Robot dimensions used to place the stand-off pose.
+    region : (xmin, xmax, ymin, ymax), optional
+        Exploration region: orient targets outside it are ignored.
+    probe : callable, optional
+        ``probe(origin (2,), directions (k, 2), length) -> free distances (k,)``, ray probes
+        used by stall recovery.
+    fits : callable, optional
+        ``fits(x, y, theta) -> bool``: whether the robot fits at a base pose (neck straight);
+        orient goals that do not fit are skipped.
+    """
+
+    def __init__(self, arena, rng, config=None, *, base_radius=0.23, nose=0.18, region=None,
+                 probe=None, fits=None):
+        self.arena, self.rng = arena, rng
+        self.fits = fits
+        self.cfg = cfg = config or AttentionConfig()
+        self.base_radius, self.nose = base_radius, nose
+        self.region = None if region is None else tuple(float(v) for v in region)
+        self.probe = probe
+        r0, r1, nr = cfg.map_radii
+        b0, b1, nb = cfg.map_bearings
+        rr, bb = np.meshgrid(np.linspace(r0, r1, int(nr)), np.linspace(b0, b1, int(nb)))
+        self.cells = np.stack([rr.ravel() * np.cos(bb.ravel()), rr.ravel() * np.sin(bb.ravel())], 1)
+        self.contacts = WorldMemory(arena.bounds, cfg.grid_resolution, cfg.contact_sigma,
+                                    cfg.contact_half_life, mode="max")
+        self.ior = WorldMemory(arena.bounds, cfg.grid_resolution, cfg.ior_sigma,
+                               cfg.ior_half_life, cap=2.0)
+        self.mode = "idle"
+        self.goal = None           # (base x, base y, head heading)
+        self.target = None
+        self.t_last_orient = 0.0
+        self.t_mode = 0.0
+        self.t_next_decision = 0.0
+        self.last_visit = None
+        self.window = None         # (t, error) at the start of the current progress window
+        self.counts = {"orients": 0, "contact_orients": 0, "stalls": 0, "recoveries": 0,
+                       "skipped_targets": 0}
+        self.last_map = None
+
+    # -- salience ------------------------------------------------------------------------------
+    def salience(self, t, head_pose, noise=True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(cells in world (k, 2), salience (k,), contact part (k,)) for the current head pose.
+
+        ``noise=False`` leaves out the endogenous part (used while an orient is under way, when
+        only a new contact can interrupt it).
+        """
+        cfg = self.cfg
+        c, s = np.cos(head_pose[2]), np.sin(head_pose[2])
+        world = head_pose[:2] + self.cells @ np.array([[c, s], [-s, c]])
+        contact = cfg.contact_gain * self.contacts.sample(world)
+        ramp = (t - self.t_last_orient) / cfg.ramp_time
+        sal = contact - cfg.ior_gain * self.ior.sample(world)
+        if noise:
+            sal = sal + ramp * self.rng.random(len(world))
+        ok = self.arena.inside(world)
+        if self.region is not None:
+            x0, x1, y0, y1 = self.region
+            ok &= (world[:, 0] > x0) & (world[:, 0] < x1) & (world[:, 1] > y0) & (world[:, 1] < y1)
+        sal = np.where(ok, sal, -np.inf)
+        return world, sal, contact
+
+    def _goal_for(self, target, head_pose, reach):
+        heading = float(np.arctan2(target[1] - head_pose[1], target[0] - head_pose[0]))
+        back = self.cfg.standoff + self.nose + reach
+        base = target - back * np.array([np.cos(heading), np.sin(heading)])
+        return base, heading
+
+    def _goal_ok(self, base, heading, reach):
+        head = base + reach * np.array([np.cos(heading), np.sin(heading)])
+        nose = base + (reach + self.nose) * np.array([np.cos(heading), np.sin(heading)])
+        pts = np.stack([base, head, nose])
+        margins = np.array([self.base_radius + 0.04, 0.14, 0.03])
+        free = self.arena.inside(pts) & (self.arena.distance(pts) >= margins)
+        if not np.all(free):
+            return False
+        if self.region is not None:
+            x0, x1, y0, y1 = self.region
+            m = 0.35
+            if not (x0 - m < base[0] < x1 + m and y0 - m < base[1] < y1 + m):
+                return False
+        return self.fits is None or bool(self.fits(base[0], base[1], heading))
+
+    # -- the behaviour loop ----------------------------------------------------------------------
+    def observe(self, t, head_pose, contact_points, strengths):
+        """Called every tick: store contacts, decay memories and decide at decision times."""
+        if t + 1e-9 < self.t_next_decision:
+            return
+        cfg = self.cfg
+        self.t_next_decision = t + cfg.decision_period
+        self.contacts.decay(cfg.decision_period)
+        self.ior.decay(cfg.decision_period)
+        if len(contact_points):
+            self.contacts.deposit(contact_points[:, :2], strengths)
+        if self.last_visit is None or np.hypot(*(head_pose[:2] - self.last_visit)) >= cfg.visit_spacing:
+            self.last_visit = head_pose[:2].copy()
+            self.ior.deposit(head_pose[None, :2], [cfg.ior_visit])
+        if self.mode == "idle":
+            self._decide(t, head_pose)
+        elif (self.mode == "orient" and len(contact_points)
+              and t - self.t_mode > cfg.interrupt_after):
+            self._decide(t, head_pose, contacts_only=True)
+
+    def _decide(self, t, head_pose, contacts_only=False):
+        cfg = self.cfg
+        world, sal, contact = self.salience(t, head_pose, noise=not contacts_only)
+        self.last_map = (world, sal)
+        order = np.argsort(-sal, kind="stable")[:8]
+        reach = self._reach
+        for k in order:
+            if not sal[k] > cfg.threshold:
+                break
+            base, heading = self._goal_for(world[k], head_pose, reach)
+            if self._goal_ok(base, heading, reach):
+                self._start("orient", t, (base[0], base[1], heading), world[k])
+                self.ior.deposit(world[k][None], [cfg.ior_target])
+                self.counts["orients"] += 1
+                if contact[k] > cfg.threshold * 0.5:
+                    self.counts["contact_orients"] += 1
+                return
+            self.counts["skipped_targets"] += 1
+            self.ior.deposit(world[k][None], [0.5 * cfg.ior_target])
+        if not contacts_only and t - self.t_mode > cfg.idle_timeout:
+            self._recover(t)
+
+    def _start(self, mode, t, goal=None, target=None):
+        self.mode, self.goal, self.target = mode, goal, target
+        self.t_mode = t
+        self.window = None
+        if mode == "orient":
+            self.t_last_orient = t
+
+    def _recover(self, t):
+        """Start a recovery move: back off along the freest probed direction, or turn."""
+        self.counts["recoveries"] += 1
+        x, y, th = self._base
+        if self.probe is not None and self.rng.random() < 0.8:
+            dirs = th + np.pi + np.linspace(-np.pi, np.pi, 16, endpoint=False)
+            vec = np.stack([np.cos(dirs), np.sin(dirs)], 1)
+            free = self.probe(np.array([x, y]), vec, 1.2)
+            free = free + 0.05 * self.rng.random(len(free))
+            k = int(np.argmax(free))
+            dist = float(np.clip(free[k] - self.base_radius - 0.25, 0.0, 0.5))
+            heading = float(dirs[k])
+            gx, gy = x + dist * np.cos(heading), y + dist * np.sin(heading)
+            self._start("recover", t, (gx, gy, heading))
+        else:
+            turn = self.rng.choice([-1.0, 1.0]) * self.rng.uniform(np.pi / 2, np.pi)
+            self._start("recover", t, (x, y, float(wrap_angle(th + turn))))
+
+    @property
+    def _reach(self):
+        return self._robot_reach
+
+    def command(self, t, dt, robot):
+        """The configuration (x, y, theta, neck yaw) the robot should try to reach this tick."""
+        cfg = self.cfg
+        self._base = (robot.x, robot.y, robot.theta)
+        self._robot_reach = robot.neck_reach
+        x, y, th, yaw = robot.x, robot.y, robot.theta, robot.yaw
+        if self.mode == "idle":  # re-centre the neck, keeping the head's heading
+            lim = min(cfg.neck_rate, cfg.max_turn) * dt
+            step = _clip(-yaw, -lim, lim)
+            return x, y, _wrap(th - step), yaw + step
+        gx, gy, gh = self.goal
+        turn = cfg.max_turn * dt
+        th_new = _wrap(th + _clip(_wrap(gh - th), -turn, turn))
+        yaw_des = _clip(_wrap(gh - th_new), -cfg.neck_limit, cfg.neck_limit)
+        rate = cfg.neck_rate * dt
+        yaw_new = yaw + _clip(yaw_des - yaw, -rate, rate)
+        dx, dy = gx - x, gy - y
+        dist = math.hypot(dx, dy)
+        speed = min(cfg.max_speed, dist / 0.4)
+        if dist > 1e-9:
+            step = min(dist, speed * dt)
+            x, y = x + step * dx / dist, y + step * dy / dist
+        return x, y, th_new, yaw_new
+
+    def _error(self, robot):
+        gx, gy, gh = self.goal
+        return (math.hypot(gx - robot.x, gy - robot.y) + 0.3 * abs(_wrap(gh - robot.theta))
+                + 0.3 * abs(robot.yaw))
+
+    def after_move(self, t, robot):
+        """Update the orient / recovery state after the robot moved (or failed to)."""
+        if self.mode == "idle":
+            return
+        cfg = self.cfg
+        err = self._error(robot)
+        if err < 0.03:
+            self._start("idle", t)
+            return
+        if self.window is None:
+            self.window = (t, err)
+        elif t - self.window[0] >= cfg.stall_window:
+            stalled = self.window[1] - err < cfg.stall_progress
+            self.window = (t, err)
+            if stalled or t - self.t_mode > cfg.orient_timeout:
+                if self.mode == "orient" and err < 0.15:  # close enough: the goal is in contact
+                    self._start("idle", t)
+                    return
+                self.counts["stalls"] += 1
+                if self.target is not None:
+                    self.ior.deposit(np.asarray(self.target)[None], [2 * cfg.ior_target])
+                self.ior.deposit(np.array([[robot.x, robot.y]]), [cfg.ior_target])
+                self._recover(t)

@@ -1,0 +1,209 @@
+"""The WhiskEye robot as built here: omnidirectional base, 3-DOF neck, head; kinematic motion.
+
+Geometry (metres, radians; base frame: x forward, y left, z up, origin on the floor under the
+base centre):
+
+* base: upright cylinder, radius 0.23 (0.46 m across), 0.42 m high (Robotino with its PC);
+* neck: lift joint at (0.10, 0, 0.080) tilting the neck column forward (0..70 deg); a 0.247 m
+  column to the pitch joint (z = 0.327 with lift 0), which tilts the upper link back (0..120 deg);
+  a 0.100 m upper link to the yaw joint (z = 0.427 with lift 0), turning the head (-90..+90 deg).
+  With ``pitch == lift`` the yaw axis is vertical and the head level; the default posture
+  (lift = pitch = 0.6 rad) puts the yaw joint 0.239 m ahead of the base centre, 0.384 m up;
+* head (frame at the yaw joint, x = nose direction): a 0.16 x 0.23 x 0.23 m skull from
+  x = -0.07 to 0.09 and a 0.09 m snout (0.08 wide, 0.14 high) reaching x = 0.18 (the nose).
+
+The base moves kinematically: every proposed configuration is collision-checked against the
+world (base and head, with a clearance) and refused if it would touch anything, so the robot
+never passes through walls or objects. The robot's bodies are collision-only (invisible to the
+cameras) and are filtered out of the whisker rays.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from simulation._pb import pybullet
+
+ROBOT_GROUP = 2   # collision filter group of the robot's bodies
+WORLD_MASK = 1    # rays only see group 1 (the world)
+
+
+@dataclass(frozen=True)
+class RobotGeometry:
+    """Dimensions of the built robot (see the module docstring)."""
+
+    base_radius: float = 0.23
+    base_height: float = 0.42
+    lift_joint: tuple = (0.10, 0.0, 0.080)
+    column: float = 0.247
+    upper_link: float = 0.100
+    skull: tuple = (-0.07, 0.09, 0.23, 0.23)   # x from, x to, width, height
+    snout: tuple = (0.09, 0.18, 0.08, 0.14, -0.01)  # x from, x to, width, height, z centre
+    lift_range: tuple = (0.0, np.radians(70))
+    pitch_range: tuple = (0.0, np.radians(120))
+    yaw_range: tuple = (-np.radians(90), np.radians(90))
+
+    @property
+    def nose(self) -> float:
+        """Distance of the nose (snout tip) ahead of the yaw joint."""
+        return self.snout[1]
+
+    def to_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+
+def rot_z(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rot_y(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def neck_kinematics(geom: RobotGeometry, lift: float, pitch: float, yaw: float):
+    """Yaw-joint position and head rotation in the base frame for the neck angles."""
+    lx, ly, lz = geom.lift_joint
+    pitch_pos = np.array([lx + geom.column * np.sin(lift), ly, lz + geom.column * np.cos(lift)])
+    tilt = lift - pitch  # tilt of the upper link (0 = vertical)
+    yaw_pos = pitch_pos + geom.upper_link * np.array([np.sin(tilt), 0.0, np.cos(tilt)])
+    return yaw_pos, rot_y(tilt) @ rot_z(yaw)
+
+
+class Robot:
+    """The robot's configuration, forward kinematics and collision-checked motion.
+
+    Parameters
+    ----------
+    client : int
+        The pybullet client (owned by the simulator).
+    world : int
+        Body id of the static world to check against.
+    geometry : RobotGeometry, optional
+    clearance : float
+        Minimum distance (m) kept between the robot and the world.
+    """
+
+    def __init__(self, client: int, world: int, geometry: RobotGeometry | None = None, *,
+                 clearance: float = 0.01, lift: float = 0.6):
+        self.client, self.world = client, world
+        self.geom = geometry or RobotGeometry()
+        self.clearance = float(clearance)
+        self.x = self.y = self.theta = 0.0
+        self.lift = self.pitch = float(lift)
+        self.yaw = 0.0
+        self._make_bodies()
+
+    def _make_bodies(self):
+        p, g, c = pybullet(), self.geom, self.client
+        base_shape = p.createCollisionShape(p.GEOM_CYLINDER, radius=g.base_radius,
+                                            height=g.base_height - 0.02, physicsClientId=c)
+        self.base_body = p.createMultiBody(0, base_shape, -1, [0, 0, g.base_height / 2 + 0.01],
+                                           physicsClientId=c)
+        x0, x1, w, h = g.skull
+        sx0, sx1, sw, sh, sz = g.snout
+        head_shape = p.createCollisionShapeArray(
+            [p.GEOM_BOX, p.GEOM_BOX],
+            halfExtents=[[(x1 - x0) / 2, w / 2, h / 2], [(sx1 - sx0) / 2, sw / 2, sh / 2]],
+            collisionFramePositions=[[(x0 + x1) / 2, 0, 0], [(sx0 + sx1) / 2, 0, sz]],
+            physicsClientId=c)
+        self.head_body = p.createMultiBody(0, head_shape, -1, [0, 0, 1], physicsClientId=c)
+        for body in (self.base_body, self.head_body):
+            p.setCollisionFilterGroupMask(body, -1, ROBOT_GROUP, WORLD_MASK, physicsClientId=c)
+
+    # -- kinematics ---------------------------------------------------------------------------
+    def head_transform(self, x=None, y=None, theta=None, yaw=None):
+        """World position and rotation (3 x 3) of the head frame for a configuration."""
+        x = self.x if x is None else x
+        y = self.y if y is None else y
+        theta = self.theta if theta is None else theta
+        yaw = self.yaw if yaw is None else yaw
+        key = (self.lift, self.pitch)
+        if getattr(self, "_neck_key", None) != key:
+            self._neck_key = key
+            self._neck = neck_kinematics(self.geom, self.lift, self.pitch, 0.0)
+        pos_b, rot_tilt = self._neck
+        rb = rot_z(theta)
+        return np.array([x, y, 0.0]) + rb @ pos_b, rb @ rot_tilt @ rot_z(yaw)
+
+    @property
+    def neck_reach(self) -> float:
+        """Horizontal distance from the base centre to the yaw joint in the current posture."""
+        self.head_transform()  # refreshes the cached neck kinematics
+        return float(self._neck[0][0])
+
+    def head_pose(self) -> np.ndarray:
+        """(x, y, heading) of the head: yaw-joint position and the nose direction."""
+        pos, rot = self.head_transform()
+        return np.array([pos[0], pos[1], math.atan2(rot[1, 0], rot[0, 0])])
+
+    def base_pose(self) -> np.ndarray:
+        return np.array([self.x, self.y, self.theta])
+
+    # -- collision-checked motion ---------------------------------------------------------------
+    def _place(self, x, y, theta, yaw):
+        p, c = pybullet(), self.client
+        p.resetBasePositionAndOrientation(
+            self.base_body, [x, y, self.geom.base_height / 2 + 0.01],
+            p.getQuaternionFromEuler([0, 0, theta]), physicsClientId=c)
+        pos, rot = self.head_transform(x, y, theta, yaw)
+        quat = _quat_from_matrix(rot)
+        p.resetBasePositionAndOrientation(self.head_body, pos.tolist(), quat, physicsClientId=c)
+
+    def collides(self, x, y, theta, yaw) -> bool:
+        """True if the configuration comes closer than ``clearance`` to the world."""
+        p, c = pybullet(), self.client
+        self._place(x, y, theta, yaw)
+        for body in (self.base_body, self.head_body):
+            if p.getClosestPoints(body, self.world, self.clearance, physicsClientId=c):
+                return True
+        return False
+
+    def reset(self, x, y, theta, yaw=0.0):
+        """Put the robot at a pose; ValueError if that pose touches the world."""
+        if self.collides(x, y, theta, yaw):
+            raise ValueError(f"start pose ({x:.3f}, {y:.3f}, {theta:.3f}) puts the robot inside "
+                             "or against a wall or object; choose a free start pose")
+        self.x, self.y, self.theta, self.yaw = float(x), float(y), float(theta), float(yaw)
+
+    def move(self, x, y, theta, yaw) -> bool:
+        """Go to the proposed configuration, or the best collision-free part of the step.
+
+        Tries the full step, then translation only, rotation only, and each axis alone (so the
+        robot slides along walls). Returns True when the full step was taken.
+        """
+        lo, hi = self.geom.yaw_range
+        yaw = lo if yaw < lo else hi if yaw > hi else float(yaw)
+        x0, y0, t0, w0 = self.x, self.y, self.theta, self.yaw
+        options = [(x, y, theta, yaw), (x, y, t0, w0), (x0, y0, theta, yaw),
+                   (x, y0, t0, w0), (x0, y, t0, w0), (x0, y0, t0, yaw)]
+        for k, cfg in enumerate(options):
+            if cfg == (x0, y0, t0, w0):
+                continue
+            if not self.collides(*cfg):
+                self.x, self.y, self.theta, self.yaw = (float(v) for v in cfg)
+                return k == 0
+        self._place(x0, y0, t0, w0)
+        return False
+
+
+def _quat_from_matrix(r: np.ndarray) -> list[float]:
+    """Unit quaternion (x, y, z, w) of a rotation matrix."""
+    tr = r[0, 0] + r[1, 1] + r[2, 2]
+    if tr > 0:
+        s = 2.0 * np.sqrt(tr + 1.0)
+        q = [(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, 0.25 * s]
+    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
+        q = [0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s, (r[2, 1] - r[1, 2]) / s]
+    elif r[1, 1] > r[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
+        q = [(r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s, (r[0, 2] - r[2, 0]) / s]
+    else:
+        s = 2.0 * np.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
+        q = [(r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s, (r[1, 0] - r[0, 1]) / s]
+    return [float(v) for v in q]

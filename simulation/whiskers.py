@@ -1,0 +1,260 @@
+"""The 24 whiskers: layout, whisking drive, ray-cast shafts, contact inhibition and deflection.
+
+Layout (head frame at the yaw joint: x nose, y left, z up). Whisker ``w = column * 6 + row``
+(the authors' order, see :mod:`multipred.data.matlab`): columns 0..3 front to back with lengths
+50 / 70 / 100 / 160 mm and bases 18 mm apart from x = 0.170 to 0.116; rows 0..2 (rows 1-3) on the
+right, 3..5 (rows 4-6) on the left; rows 1/6 low (z = -0.070), 2/5 mid (z = -0.004 .. -0.020),
+3/4 upper and medial (z = 0.017 .. 0.053, 25 .. 41 mm from the midline). Each whisker sweeps in
+a plane through its base (rolled about the head's x axis: low rows tilt down-outward, upper rows
+up-outward, by ``row_tilt``); its angle off the forward axis is ``splay - theta`` (45 deg at rest,
+``theta`` > 0 protracts toward the nose).
+
+Drive: ``theta_drive = A cos(2 pi f t + pi) + bias`` (peak protraction at t = (k + 1/2) / f),
+limited to the joint range. Every tick, the shafts (straight, ``n_segments`` ray segments each,
+all whiskers in ONE ``rayTestBatch``) are cast against the world at their proposed angles.
+Contact: the penetration depth is how far the tip of the straight shaft lies beyond the touched
+surface's tangent plane; a protracting whisker is stopped where the depth reaches
+``contact_depth`` (found by bisection on the plane of the hit, between the previous and the
+proposed angle); retraction is never inhibited, and a held whisker pushed further by the robot's
+motion bends passively (its depth and deflection grow, up to ``max_depth`` where the shaft
+yields and the reading saturates). Deflection (the model's formula):
+``(x, y) = gain * depth / (s + 0.1) * (n . e_x, n . e_y)``, with ``n`` the surface normal at
+the contact, ``s`` the contact's distance along the shaft, ``e_x`` the in-plane retraction
+direction and ``e_y`` the sweep plane's normal (pointing up). Readings get Gaussian noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from simulation._pb import pybullet
+from simulation.robot import WORLD_MASK
+
+N_WHISKERS, N_COLUMNS, N_ROWS = 24, 4, 6
+
+
+@dataclass(frozen=True)
+class WhiskerConfig:
+    """Whisker array settings (angles in radians, lengths in metres, frequency in Hz)."""
+
+    amplitude: float = float(np.radians(60))
+    bias: float = 0.0
+    frequency: float = 1.0
+    joint_limit: float = float(np.radians(60))
+    splay: float = float(np.radians(45))
+    lengths: tuple = (0.050, 0.070, 0.100, 0.160)
+    row_tilt: tuple = (-0.25, 0.0, 0.25, 0.25, 0.0, -0.25)
+    n_segments: int = 3
+    contact_depth: float = 0.005
+    max_depth: float = 0.015
+    gain: float = 10.0
+    noise_theta: float = 0.01
+    noise_xy: float = 0.02
+    probe_step: float = 0.05
+
+    def __post_init__(self):
+        if len(self.lengths) != N_COLUMNS or min(self.lengths) <= 0:
+            raise ValueError(f"lengths must be {N_COLUMNS} positive values, got {self.lengths}")
+        if len(self.row_tilt) != N_ROWS:
+            raise ValueError(f"row_tilt must have {N_ROWS} values, got {self.row_tilt}")
+        if self.frequency <= 0 or self.amplitude < 0 or self.n_segments < 1:
+            raise ValueError("frequency must be > 0, amplitude >= 0 and n_segments >= 1, got "
+                             f"{self.frequency}, {self.amplitude}, {self.n_segments}")
+        if self.noise_theta < 0 or self.noise_xy < 0 or self.contact_depth <= 0:
+            raise ValueError("noise levels must be >= 0 and contact_depth > 0")
+
+    def to_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+
+def whisker_layout(cfg: WhiskerConfig):
+    """Per-whisker geometry in the head frame.
+
+    Returns a dict of arrays (24 rows, index ``column * 6 + row``): ``base`` (24, 3), ``length``,
+    ``forward`` / ``lateral`` (in-plane unit vectors: rest direction is
+    ``cos(splay) forward + sin(splay) lateral``), ``normal`` (sweep-plane normal, up-ish),
+    ``side`` (+1 left, -1 right), ``column``, ``row``.
+    """
+    base, fwd, lat, nrm, side, length, col_i, row_i = [], [], [], [], [], [], [], []
+    for c in range(N_COLUMNS):
+        for r in range(N_ROWS):
+            s = -1.0 if r < 3 else 1.0
+            kind = min(r, 5 - r)  # 0 low (rows 1/6), 1 mid (2/5), 2 upper (3/4)
+            x = 0.170 - 0.018 * c
+            if kind == 0:
+                y, z = 0.030 + 0.006 * c, -0.070
+            elif kind == 1:
+                y, z = 0.035 + 0.006 * c, -0.004 - 0.016 * c / 3
+            else:
+                y, z = 0.025 + 0.016 * c / 3, 0.017 + 0.012 * c
+            tilt = s * cfg.row_tilt[r]
+            ct, st = np.cos(tilt), np.sin(tilt)
+            rx = np.array([[1, 0, 0], [0, ct, -st], [0, st, ct]])
+            base.append([x, s * y, z])
+            fwd.append(rx @ [1.0, 0.0, 0.0])
+            lat.append(rx @ [0.0, s, 0.0])
+            nrm.append(rx @ [0.0, 0.0, 1.0])
+            side.append(s)
+            length.append(cfg.lengths[c])
+            col_i.append(c)
+            row_i.append(r)
+    return {"base": np.array(base), "forward": np.array(fwd), "lateral": np.array(lat),
+            "normal": np.array(nrm), "side": np.array(side), "length": np.array(length),
+            "column": np.array(col_i), "row": np.array(row_i)}
+
+
+def drive_angle(cfg: WhiskerConfig, t):
+    """Commanded protraction at time ``t`` (s): ``A cos(2 pi f t + pi) + bias``, joint-limited."""
+    raw = cfg.amplitude * np.cos(2 * np.pi * cfg.frequency * np.asarray(t) + np.pi) + cfg.bias
+    return np.clip(raw, -cfg.joint_limit, cfg.joint_limit)
+
+
+def deflection(depth, s, n_x, n_y, gain: float = 10.0):
+    """The model's deflection signal: ``gain * depth / (s + 0.1) * (n_x, n_y)``."""
+    k = gain * np.maximum(depth, 0.0) / (np.asarray(s) + 0.1)
+    return np.stack([k * n_x, k * n_y], axis=-1)
+
+
+class WhiskerArray:
+    """State and per-tick update of the 24 whiskers.
+
+    Parameters
+    ----------
+    client : int
+        pybullet client holding the world.
+    config : WhiskerConfig, optional
+    """
+
+    def __init__(self, client: int, config: WhiskerConfig | None = None):
+        self.client = client
+        self.cfg = config or WhiskerConfig()
+        self.layout = whisker_layout(self.cfg)
+        self.theta = np.full(N_WHISKERS, float(drive_angle(self.cfg, 0.0)))
+        self.depth = np.zeros(N_WHISKERS)
+        self.defl = np.zeros((N_WHISKERS, 2))
+        self.contact = np.zeros(N_WHISKERS, dtype=bool)
+        self.contact_point = np.zeros((N_WHISKERS, 3))
+        k = self.cfg.n_segments
+        self._seg = np.arange(k + 1) / k  # fractions of the shaft at the segment ends
+        lay = self.layout
+        self._stack = np.concatenate([lay["base"], lay["forward"], lay["lateral"], lay["normal"]])
+
+    # -- geometry in the world ---------------------------------------------------------------
+    def _world(self, head_pos, head_rot):
+        """Bases and in-plane / normal unit vectors of every whisker in the world frame."""
+        w = self._stack @ head_rot.T
+        n = N_WHISKERS
+        return head_pos + w[:n], w[n:2 * n], w[2 * n:3 * n], w[3 * n:]
+
+    def _direction(self, theta, fwd, lat):
+        phi = self.cfg.splay - theta
+        c, s = np.cos(phi)[:, None], np.sin(phi)[:, None]
+        return c * fwd + s * lat, c * lat - s * fwd
+
+    def cast(self, base, d):
+        """Cast every shaft (world bases and unit directions) in one ray batch; first hits.
+
+        Returns ``(hit, s, point, normal)``: bool (24,), distance along the shaft (24,),
+        hit points (24, 3) and surface normals (24, 3).
+        """
+        p = pybullet()
+        length = self.layout["length"]
+        ends = base[:, None, :] + (length[:, None, None] * self._seg[None, :, None]) * d[:, None]
+        k = self.cfg.n_segments
+        starts, stops = ends[:, :-1].reshape(-1, 3), ends[:, 1:].reshape(-1, 3)
+        results = p.rayTestBatch(starts, stops, collisionFilterMask=WORLD_MASK, numThreads=1,
+                                 physicsClientId=self.client)
+        hit = np.zeros(N_WHISKERS, dtype=bool)
+        s = np.full(N_WHISKERS, np.inf)
+        point = np.zeros((N_WHISKERS, 3))
+        normal = np.zeros((N_WHISKERS, 3))
+        for i, res in enumerate(results):
+            if res[0] < 0:
+                continue
+            w, seg = divmod(i, k)
+            if hit[w]:
+                continue
+            hit[w] = True
+            s[w] = (seg + res[2]) * length[w] / k
+            point[w] = res[3]
+            normal[w] = res[4]
+        return hit, s, point, normal
+
+    # -- the tick -----------------------------------------------------------------------------
+    def step(self, t: float, head_pos, head_rot) -> None:
+        """Advance the whiskers to time ``t`` with the head at ``head_pos`` / ``head_rot``."""
+        cfg, lay = self.cfg, self.layout
+        drive = np.full(N_WHISKERS, float(drive_angle(cfg, t)))
+        prev = self.theta
+        protract = drive > prev
+        cand = drive.copy()
+        held = protract & self.contact
+        if held.any():
+            cand[held] = np.minimum(drive[held], prev[held] + cfg.probe_step)
+        base, fwd, lat, nrm = self._world(head_pos, head_rot)
+        d, ex = self._direction(cand, fwd, lat)
+        hit, s, point, normal = self.cast(base, d)
+        if not hit.any():  # nothing touched: free whiskers follow the drive
+            self.theta, self.contact = cand, hit
+            self.depth = np.zeros(N_WHISKERS)
+            self.defl = np.zeros((N_WHISKERS, 2))
+            self.contact_point = np.zeros((N_WHISKERS, 3))
+            return
+        length = lay["length"]
+        cosn = -(d * normal).sum(1)
+        depth = np.where(hit, (length - np.where(hit, s, 0.0)) * cosn, 0.0)
+        theta = cand.copy()
+        stop = protract & hit & (depth > cfg.contact_depth)
+        if stop.any():
+            idx = np.flatnonzero(stop)
+            theta[idx] = self._bisect(idx, prev, cand, point, normal, base, fwd, lat)
+            # final geometry at the chosen angles, on the plane of the hit
+            d, ex = self._direction(theta, fwd, lat)
+            h_b = ((base - point) * normal).sum(1)
+            cosn = -(d * normal).sum(1)
+            safe = np.where(cosn > 1e-9, cosn, 1.0)
+            s_plane = np.where(cosn > 1e-9, h_b / safe, np.inf)
+            s = np.where(stop, s_plane, s)
+            depth = np.where(stop, length * cosn - h_b, depth)
+        contact = hit & (depth > 0) & (s <= length)
+        depth = np.where(contact, np.minimum(depth, cfg.max_depth), 0.0)
+        s0 = np.where(contact, s, 0.0)
+        nx = (normal * ex).sum(1)
+        ny = (normal * nrm).sum(1)
+        self.defl = np.where(contact[:, None], deflection(depth, s0, nx, ny, cfg.gain), 0.0)
+        self.theta, self.depth, self.contact = theta, depth, contact
+        self.contact_point = np.where(contact[:, None], base + s0[:, None] * d, 0.0)
+
+    def _bisect(self, idx, lo_theta, hi_theta, point, normal, base, fwd, lat, n_iter=18):
+        """Angles in [lo, hi] where the tip depth beyond the hit plane equals contact_depth."""
+        lo, hi = lo_theta[idx].copy(), hi_theta[idx].copy()
+        p, n = point[idx], normal[idx]
+        f, lt, b = fwd[idx], lat[idx], base[idx]
+        length = self.layout["length"][idx]
+        h_b = ((b - p) * n).sum(1)
+        fn, ln = (f * n).sum(1), (lt * n).sum(1)
+
+        def depth_at(theta):
+            phi = self.cfg.splay - theta
+            return -length * (np.cos(phi) * fn + np.sin(phi) * ln) - h_b
+
+        target = self.cfg.contact_depth
+        already = depth_at(lo) >= target
+        for _ in range(n_iter):
+            mid = 0.5 * (lo + hi)
+            deeper = depth_at(mid) >= target
+            hi = np.where(deeper, mid, hi)
+            lo = np.where(deeper, lo, mid)
+        return np.where(already, lo_theta[idx], lo)
+
+    # -- readout ----------------------------------------------------------------------------------
+    def reading(self, rng: np.random.Generator) -> np.ndarray:
+        """The 72-value tactile vector (angles, x, y in the authors' order) with sensor noise."""
+        cfg = self.cfg
+        theta = self.theta + rng.normal(0.0, cfg.noise_theta, N_WHISKERS) if cfg.noise_theta \
+            else self.theta.copy()
+        xy = self.defl + rng.normal(0.0, cfg.noise_xy, (N_WHISKERS, 2)) if cfg.noise_xy \
+            else self.defl.copy()
+        return np.concatenate([theta, xy[:, 0], xy[:, 1]]).astype(np.float32)
