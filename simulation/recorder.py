@@ -135,8 +135,8 @@ class WhiskEyeSim:
             Base pose at the start (m, m, rad); must be collision-free and inside the arena.
         region : (xmin, xmax, ymin, ymax), optional
             Restrict orient targets to this rectangle (the robot explores that region).
-        progress : bool
-            Show a progress bar.
+        progress : bool or progress bar
+            Show a progress bar (or advance the given tqdm-like bar, one step per sample).
         meta : dict, optional
             Extra entries for the Dataset's meta (e.g. suite and set names).
         """
@@ -176,8 +176,9 @@ class WhiskEyeSim:
         oc = self.odometry_cfg
         drift = self.rng.normal(0.0, oc.drift_rate)
         half = self.ticks_per_whisk // 2
-        bar = progress_bar(total=n, enable=progress, desc=meta.get("set", "record")
-                           if meta else "record", unit="sample")
+        own_bar = not hasattr(progress, "update")
+        bar = progress_bar(total=n, enable=bool(progress), desc=meta.get("set", "record")
+                           if meta else "record", unit="sample") if own_bar else progress
         k, taken, clock = 0, 0, time.perf_counter
         try:
             while taken < n:
@@ -218,7 +219,8 @@ class WhiskEyeSim:
                     taken += 1
                     bar.update(1)
         finally:
-            bar.close()
+            if own_bar:
+                bar.close()
         self.n_recorded += n
         out["base_poses"][:, 2] = wrap_angle(out["base_poses"][:, 2])
         out["odometry"][:, 2] = wrap_angle(out["odometry"][:, 2])
