@@ -1,0 +1,63 @@
+"""``multipred simulate``: generate a data suite and write one ``.npz`` per set."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+HELP = "generate the simulated WhiskEye data suites (one .npz file per set)"
+DESCRIPTION = (
+    "Run the pybullet WhiskEye simulator to generate a data suite as the paper used it: "
+    "'sim' (four-quadrant arena, 2400 training samples and 6 test sets of 400) or 'physical' "
+    "(elliptical arena, 1270 training samples and 4 test sets of 73). Writes DIR/<set>.npz for "
+    "every set (and, with --mat, the authors' .mat layout in DIR/<set>/). The same seed gives "
+    "the same bytes; --scale shrinks every count for quick runs.")
+
+
+def add_arguments(parser) -> None:
+    from simulation.suites import suite_names
+
+    parser.add_argument("--suite", choices=suite_names(), default="sim", help="which suite")
+    parser.add_argument("--seed", type=int, default=0, help="suite seed (>= 0)")
+    parser.add_argument("--scale", type=float, default=1.0,
+                        help="multiply every sample count (e.g. 0.05 for a quick run)")
+    parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    parser.add_argument("--sets", nargs="+", metavar="SET", default=None,
+                        help="generate only these sets (default: all)")
+    parser.add_argument("--mat", action="store_true",
+                        help="also write the authors' .mat layout (DIR/<set>/images.mat, ...)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args) -> int:
+    from multipred.data.matlab import write_matlab
+    from simulation.suites import generate_suite
+
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    if not np.isfinite(args.scale) or args.scale <= 0:
+        raise ValueError(f"--scale must be a positive number, got {args.scale}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} exists and is not a folder")
+    t0 = time.perf_counter()
+    suite = generate_suite(args.suite, seed=args.seed, scale=args.scale,
+                           progress=not args.no_progress, sets=args.sets)
+    elapsed = time.perf_counter() - t0
+    total = sum(len(d) for d in suite.values())
+    print(f"suite {args.suite!r}, seed {args.seed}, scale {args.scale}: {total} samples in "
+          f"{elapsed:.1f} s ({total / max(elapsed, 1e-9):.1f} samples/s) -> {out}/")
+    print(f"{'set':<8}{'samples':>8}{'contact':>9}{'x range (m)':>16}{'y range (m)':>16}"
+          f"{'stalls':>8}  file")
+    for name, ds in suite.items():
+        path = ds.save(out / f"{name}.npz")
+        if args.mat:
+            write_matlab(ds, out / name)
+        lo, hi = ds.poses.min(0), ds.poses.max(0)
+        touch = float(ds.contacts.any(axis=1).mean())
+        stalls = sum(b["behaviour"]["stalls"] for b in ds.meta["batches"])
+        print(f"{name:<8}{len(ds):>8}{touch:>9.0%}{lo[0]:>8.2f}..{hi[0]:<6.2f}"
+              f"{lo[1]:>8.2f}..{hi[1]:<6.2f}{stalls:>8}  {path.name}")
+    return 0
