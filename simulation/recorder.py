@@ -30,9 +30,9 @@ from simulation.whiskers import WhiskerArray, WhiskerConfig
 class OdometryConfig:
     """Odometry noise: relative translation noise per step and a heading drift rate (rad/s)."""
 
-    translation_noise: float = 0.03
-    rotation_noise: float = 0.03
-    drift_rate: float = 0.01
+    translation_noise: float = 0.02
+    rotation_noise: float = 0.02
+    drift_rate: float = 0.001
 
 
 class WhiskEyeSim:
