@@ -18,9 +18,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from simulation.arenas import get_arena  # noqa: E402
-from simulation.recorder import WhiskEyeSim  # noqa: E402
-from simulation.suites import SUITES, batch_seed, scaled  # noqa: E402
+from simulation.arenas import get_arena
+from simulation.recorder import WhiskEyeSim
+from simulation.suites import SUITES, batch_seed, scaled
 
 
 def main(argv=None) -> int:
@@ -31,7 +31,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     scale = args.scale if args.scale is not None else (0.05 if args.quick else 1.0)
     if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     parts = {"physics": 0.0, "rays": 0.0, "rendering": 0.0, "behaviour": 0.0}
     n_total, t0 = 0, time.perf_counter()
     per_set = []

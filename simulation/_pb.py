@@ -30,5 +30,5 @@ def disconnect(cid: int) -> None:
         p = pybullet()
         if p.isConnected(physicsClientId=cid):
             p.disconnect(physicsClientId=cid)
-    except Exception:  # interpreter shutdown: the module may be half torn down
+    except Exception:  # noqa: BLE001, S110 - interpreter shutdown: pybullet may be torn down
         pass

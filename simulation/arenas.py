@@ -292,7 +292,7 @@ SIM_OBJECTS = [
 def _segmented_wall(x0, y0, x1, y1, seg, start_colour):
     """Wall pieces of about ``seg`` metres from (x0, y0) to (x1, y1), alternately black/white."""
     length = np.hypot(x1 - x0, y1 - y0)
-    n = max(1, int(round(length / seg)))
+    n = max(1, round(length / seg))
     xs, ys = np.linspace(x0, x1, n + 1), np.linspace(y0, y1, n + 1)
     pieces = []
     for i in range(n):

@@ -25,6 +25,7 @@ turning on the spot.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -38,7 +39,7 @@ def _wrap(a: float) -> float:
 
 
 def _clip(v: float, lo: float, hi: float) -> float:
-    return lo if v < lo else hi if v > hi else v
+    return lo if v < lo else min(v, hi)
 
 
 @dataclass(frozen=True)
@@ -70,6 +71,7 @@ class AttentionConfig:
     stall_progress: float = 0.03
     orient_timeout: float = 6.0
     idle_timeout: float = 12.0
+    retrace_distance: float = 0.8
 
     def to_dict(self) -> dict:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
@@ -96,8 +98,8 @@ class WorldMemory:
     def deposit(self, points, weights):
         nx, ny = self.grid.shape
         for (px, py), w in zip(np.atleast_2d(points), np.atleast_1d(weights)):
-            i = int(round((px - self.x0) / self.res))
-            j = int(round((py - self.y0) / self.res))
+            i = round((px - self.x0) / self.res)
+            j = round((py - self.y0) / self.res)
             i0, i1, j0, j1 = i - self.r, i + self.r + 1, j - self.r, j + self.r + 1
             if i1 <= 0 or j1 <= 0 or i0 >= nx or j0 >= ny:
                 continue
@@ -165,8 +167,10 @@ class TactileAttention:
         self.last_visit = None
         self.window = None         # (t, error) at the start of the current progress window
         self.counts = {"orients": 0, "contact_orients": 0, "stalls": 0, "recoveries": 0,
-                       "skipped_targets": 0}
+                       "skipped_targets": 0, "retraces": 0}
         self.last_map = None
+        self.history = deque(maxlen=200)  # base poses 0.1 m apart along the path
+        self.last_stall, self.stall_streak = None, 0
 
     # -- salience ------------------------------------------------------------------------------
     def salience(self, t, head_pose, noise=True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -261,16 +265,33 @@ class TactileAttention:
             self.t_last_orient = t
 
     def _recover(self, t):
-        """Start a recovery move: back off along the freest probed direction, or turn."""
+        """Start a recovery move: retrace, back off along the freest probed direction, or turn.
+
+        A stall close to the previous one (a pocket the robot cannot turn in) sends the robot
+        back to where it was at least ``retrace_distance`` metres away along its own path.
+        """
         self.counts["recoveries"] += 1
         x, y, th = self._base
+        cfg = self.cfg
+        here = np.array([x, y])
+        if self.last_stall is not None and np.hypot(*(here - self.last_stall)) < 0.4:
+            self.stall_streak += 1
+        else:
+            self.stall_streak = 1
+        self.last_stall = here
+        if self.stall_streak >= 2:
+            for hx, hy, hth in reversed(self.history):
+                if math.hypot(hx - x, hy - y) >= cfg.retrace_distance:
+                    self.counts["retraces"] += 1
+                    self._start("recover", t, (hx, hy, hth))
+                    return
         if self.probe is not None and self.rng.random() < 0.8:
             dirs = th + np.pi + np.linspace(-np.pi, np.pi, 16, endpoint=False)
             vec = np.stack([np.cos(dirs), np.sin(dirs)], 1)
             free = self.probe(np.array([x, y]), vec, 1.2)
             free = free + 0.05 * self.rng.random(len(free))
             k = int(np.argmax(free))
-            dist = float(np.clip(free[k] - self.base_radius - 0.25, 0.0, 0.5))
+            dist = float(np.clip(free[k] - self.base_radius - 0.1, 0.05, 0.5))
             heading = float(dirs[k])
             gx, gy = x + dist * np.cos(heading), y + dist * np.sin(heading)
             self._start("recover", t, (gx, gy, heading))
@@ -313,9 +334,12 @@ class TactileAttention:
 
     def after_move(self, t, robot):
         """Update the orient / recovery state after the robot moved (or failed to)."""
+        cfg = self.cfg
+        if not self.history or math.hypot(robot.x - self.history[-1][0],
+                                          robot.y - self.history[-1][1]) >= 0.1:
+            self.history.append((robot.x, robot.y, robot.theta))
         if self.mode == "idle":
             return
-        cfg = self.cfg
         err = self._error(robot)
         if err < 0.03:
             self._start("idle", t)

@@ -174,7 +174,8 @@ class Robot:
         """Go to the proposed configuration, or the best collision-free part of the step.
 
         Tries the full step, then translation only, rotation only, and each axis alone (so the
-        robot slides along walls). Returns True when the full step was taken.
+        robot slides along walls), then, if wedged, the same translation turned by up to 180
+        degrees (a bumper reflex). Returns True when the full step was taken.
         """
         lo, hi = self.geom.yaw_range
         yaw = lo if yaw < lo else hi if yaw > hi else float(yaw)
@@ -187,6 +188,15 @@ class Robot:
             if not self.collides(*cfg):
                 self.x, self.y, self.theta, self.yaw = (float(v) for v in cfg)
                 return k == 0
+        step = math.hypot(x - x0, y - y0)
+        if step > 1e-6:  # wedged: a bumper reflex, the free direction closest to the wanted one
+            heading = math.atan2(y - y0, x - x0)
+            for turn in (0.79, -0.79, 1.57, -1.57, 2.36, -2.36, 3.14):
+                a = heading + turn
+                cfg = (x0 + step * math.cos(a), y0 + step * math.sin(a), t0, w0)
+                if not self.collides(*cfg):
+                    self.x, self.y = cfg[0], cfg[1]
+                    return False
         self._place(x0, y0, t0, w0)
         return False
 

@@ -84,7 +84,7 @@ def batch_seed(seed: int, set_index: int, batch_index: int) -> int:
 
 
 def scaled(n: int, scale: float) -> int:
-    return max(1, int(round(n * scale)))
+    return max(1, round(n * scale))
 
 
 def suite_sizes(suite: str, scale: float = 1.0) -> dict[str, int]:

@@ -3,8 +3,8 @@ import pytest
 
 pytest.importorskip("pybullet")
 
-from simulation import CameraConfig, WhiskEyeSim  # noqa: E402
-from simulation.arenas import BLACK, COLOURS, WHITE, Arena, box  # noqa: E402
+from simulation import CameraConfig, WhiskEyeSim
+from simulation.arenas import BLACK, COLOURS, WHITE, Arena, box
 
 
 def red_columns(img):

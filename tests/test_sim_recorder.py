@@ -3,7 +3,7 @@ import pytest
 
 pytest.importorskip("pybullet")
 
-from simulation import WhiskEyeSim, physical_arena, sim_arena  # noqa: E402
+from simulation import WhiskEyeSim, physical_arena, sim_arena
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +25,7 @@ def test_never_intersects_geometry_and_stays_inside(long_run):
 
 
 def test_explores_and_touches(long_run):
-    arena, ds, _ = long_run
+    _arena, ds, _ = long_run
     steps = np.hypot(*np.diff(ds.base_poses[:, :2], axis=0).T)
     assert steps.sum() > 10.0  # it wanders
     assert steps.max() < 0.26 + 1e-6  # at most max_speed x 1 s between samples

@@ -3,10 +3,10 @@ import pytest
 
 pytest.importorskip("pybullet")
 
-from multipred.cli import main  # noqa: E402
-from multipred.data import load_suite  # noqa: E402
-from simulation import WhiskEyeSim, generate_suite, get_arena  # noqa: E402
-from simulation.suites import SUITES, suite_sizes  # noqa: E402
+from multipred.cli import main
+from multipred.data import load_suite
+from simulation import WhiskEyeSim, generate_suite, get_arena
+from simulation.suites import SUITES, suite_sizes
 
 
 def test_paper_counts_and_scale():
@@ -33,7 +33,7 @@ def test_sim_regions_arranged_for_loop_closures():
 
 
 def test_every_start_pose_is_free():
-    for suite, specs in SUITES.items():
+    for specs in SUITES.values():
         for spec in specs:
             with WhiskEyeSim(get_arena(spec.arena, spec.layout), seed=0) as sim:
                 for b in spec.batches:

@@ -5,9 +5,9 @@ import pytest
 
 pytest.importorskip("pybullet")
 
-from simulation import WhiskEyeSim, WhiskerConfig  # noqa: E402
-from simulation.arenas import WHITE, Arena, wall  # noqa: E402
-from simulation.whiskers import whisker_layout  # noqa: E402
+from simulation import WhiskerConfig, WhiskEyeSim
+from simulation.arenas import WHITE, Arena, wall
+from simulation.whiskers import whisker_layout
 
 W = 3 * 6 + 4  # column 4 (160 mm), row 5 (left, mid, horizontal sweep plane)
 
