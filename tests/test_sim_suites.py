@@ -70,3 +70,11 @@ def test_command_writes_one_file_per_set(tmp_path, capsys):
     assert read_matlab(out / "test4") == suite["test4"]
     assert main(["simulate", "--suite", "sim", "--scale", "-2", "--out", str(out)]) == 2
     assert "--scale must be a positive number" in capsys.readouterr().err
+
+
+def test_missing_pybullet_names_the_extra(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "pybullet", None)
+    with pytest.raises(ImportError, match=r"multipred\[sim\]"):
+        WhiskEyeSim(get_arena("sim"), seed=0)
