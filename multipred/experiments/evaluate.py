@@ -113,17 +113,23 @@ def _sim_place_recognition(entry, tests, poses, profile, arrays) -> dict:
     names = list(tests)
     if "test2" in tests and "test3" in tests:
         d23 = entry.distances(tests["test2"], tests["test3"], tags=("test2", "test3"))
-        roc = place_recognition_roc(d23, poses["test2"], None, poses["test3"],
-                                    metric="precomputed", pose_threshold=profile.pose_threshold,
-                                    thresholds=np.linspace(0.001, 1, profile.n_thresholds))
-        out["roc_2_3"] = {k: _num(v) if isinstance(v, float) else v
-                          for k, v in roc.summary().items()}
-        out["roc_2_3"]["confusion"] = np.asarray(roc.confusion).tolist()
-        for f in ROC_FIELDS:
-            arrays[f"roc/{f}"] = np.asarray(getattr(roc, f))
-        arrays["roc/distances"] = np.asarray(d23, np.float32)
-        arrays["roc/pose_distances"] = np.asarray(
-            pose_distance(poses["test2"], poses["test3"]), np.float32)
+        try:
+            roc = place_recognition_roc(d23, poses["test2"], None, poses["test3"],
+                                        metric="precomputed",
+                                        pose_threshold=profile.pose_threshold,
+                                        thresholds=np.linspace(0.001, 1, profile.n_thresholds))
+        except ValueError as exc:  # e.g. short sets whose paths never come close
+            out["roc_2_3"] = None
+            out["roc_2_3_skipped"] = str(exc)
+        else:
+            out["roc_2_3"] = {k: _num(v) if isinstance(v, float) else v
+                              for k, v in roc.summary().items()}
+            out["roc_2_3"]["confusion"] = np.asarray(roc.confusion).tolist()
+            for f in ROC_FIELDS:
+                arrays[f"roc/{f}"] = np.asarray(getattr(roc, f))
+            arrays["roc/distances"] = np.asarray(d23, np.float32)
+            arrays["roc/pose_distances"] = np.asarray(
+                pose_distance(poses["test2"], poses["test3"]), np.float32)
     threshold = profile.viewcell_threshold
     if threshold is None:
         threshold = (out.get("roc_2_3") or {}).get("best_threshold") or 0.3

@@ -1,7 +1,13 @@
-"""The report's figures (PNG), drawn by :mod:`multipred.plots` from a run's saved arrays."""
+"""The report's figures, drawn by :mod:`multipred.plots` from a run's saved arrays.
+
+Each ``fig_*`` function takes a :class:`FigureInputs` and returns ``(Figure, caption)``, or
+``None`` when the run has nothing to show for it (e.g. no ROC on the physical suite); the report
+saves them as PNG and the notebooks display the same figures.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -13,18 +19,53 @@ from multipred.experiments.profiles import CONDITIONS
 COND_TITLE = {"both": "both modalities", "visual": "vision only", "tactile": "touch only"}
 MODEL_COLOURS = {"multipred": "c", "jmvae-zero": "r", "jmvae-kl": "k", "random": "m",
                  "templates": "tab:orange"}
+SET_COLOURS = ["b", "r", "g", "m", "c", "y"]
 
 
-def _arrays(eval_dirs: dict) -> dict:
+@dataclass
+class FigureInputs:
+    """What the figures read: the metrics dict, the data sets and each model's eval arrays."""
+
+    metrics: dict
+    sets: dict
+    arrays: dict
+
+    @property
+    def tests(self) -> list:
+        return list(self.metrics["test_sets"])
+
+    @property
+    def models(self) -> list:
+        return list(self.arrays)
+
+    @property
+    def alpha(self) -> float:
+        return self.metrics["settings"]["rsa_alpha"]
+
+    @property
+    def pose_threshold(self) -> float:
+        return self.metrics["settings"]["pose_threshold"]
+
+    def pooled(self, model: str, kind: str, cond: str) -> np.ndarray:
+        """``kind/<set>/cond`` arrays of ``model`` concatenated over the test sets."""
+        return np.concatenate([self.arrays[model][f"{kind}/{t}/{cond}"] for t in self.tests])
+
+    def colours(self, models) -> list:
+        return [MODEL_COLOURS.get(m, "b") for m in models]
+
+    @property
+    def generative(self) -> list:
+        first = self.tests[0]
+        return [m for m in self.models if f"mse/{first}/both/visual" in self.arrays[m]]
+
+
+def load_eval_arrays(eval_dirs: dict) -> dict:
+    """``{model: arrays}`` from the ``arrays.npz`` of each evaluation stage folder."""
     out = {}
     for name, folder in eval_dirs.items():
         _, out[name] = load_npz(Path(folder) / "arrays.npz", expected_format="multipred.eval",
                                 max_version=1)
     return out
-
-
-def _pooled(arr: dict, kind: str, tests, cond) -> np.ndarray:
-    return np.concatenate([arr[f"{kind}/{t}/{cond}"] for t in tests])
 
 
 def rebuild_viewcells(arr: dict, pose_threshold: float):
@@ -44,137 +85,197 @@ def rebuild_roc(arr: dict, pose_threshold: float):
     return ROCResult(**{f: arr[f"roc/{f}"] for f in ROC_FIELDS}, pose_threshold=pose_threshold)
 
 
-def make_figures(folder: Path, metrics: dict, sets: dict, test_names, eval_dirs: dict):
-    """Draw every figure the run supports into ``folder``; return ``[(relative path, caption)]``."""
-    import matplotlib
+def _figure(size):
+    from multipred.plots._mpl import new_figure
 
-    matplotlib.use("Agg", force=False)
-    from matplotlib.figure import Figure
+    return new_figure(size)
 
-    from multipred import plots
+
+def _rho_critical(fi: FigureInputs) -> float:
     from multipred.analysis import rho_critical
 
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    arrays = _arrays(eval_dirs)
-    alpha = metrics["settings"]["rsa_alpha"]
-    pose_thr = metrics["settings"]["pose_threshold"]
-    tests = list(test_names)
-    names = list(arrays)
-    colours = [MODEL_COLOURS.get(m, "b") for m in names]
-    out = []
+    return float(rho_critical(min(len(fi.sets[t]) for t in fi.tests), fi.alpha))
 
-    def save(fig, fname, caption):
-        fig.savefig(folder / fname, dpi=90, bbox_inches="tight")
-        out.append((f"{folder.name}/{fname}", caption))
 
-    # trajectories (figures 2 and 3)
-    all_sets = ["train"] + tests
-    poses = np.concatenate([np.asarray(sets[s].poses) for s in all_sets])
-    starts = np.cumsum([0] + [len(sets[s]) for s in all_sets])[:-1]
+def fig_trajectories(fi: FigureInputs):
+    """Head poses of the training and test sets (figures 2 and 3)."""
+    from multipred import plots
+
+    names = ["train"] + fi.tests
+    poses = np.concatenate([np.asarray(fi.sets[s].poses) for s in names])
+    starts = np.cumsum([0] + [len(fi.sets[s]) for s in names])[:-1]
     fig = plots.plot_relocalisation_quiver(poses, None, set_starts=starts,
-                                           colors=["0.3", "b", "r", "g", "m", "c", "y"])
-    fig.axes[0].set_title("head poses: training set (grey) and test sets " + ", ".join(tests))
-    save(fig, "trajectories.png", "Head poses of the training and test sets (paper figures 2, 3)")
+                                           colors=["0.6"] + SET_COLOURS[:len(fi.tests)])
+    fig.axes[0].set_title("training set (grey) and test sets " + ", ".join(
+        f"{t} ({c})" for t, c in zip(fi.tests, SET_COLOURS)))
+    return fig, "Head poses of the training and test sets (paper figures 2 and 3)"
 
-    # RDMs of the first test set (figure 5)
-    first = tests[0]
+
+def fig_rdms(fi: FigureInputs, set_name: str | None = None):
+    """RDMs of every model and of the poses for one test set (figures 5 and 6)."""
+    from multipred import plots
     from multipred.analysis import pose_rdm
 
-    rdms = {LABELS.get(m, m): arrays[m][f"rdm/{first}/both"] for m in names}
-    rdms["pose"] = pose_rdm(sets[first].poses)
+    set_name = set_name or fi.tests[0]
+    rdms = {LABELS.get(m, m): fi.arrays[m][f"rdm/{set_name}/both"] for m in fi.models}
+    rdms["pose"] = pose_rdm(fi.sets[set_name].poses)
     fig = plots.plot_rdms(rdms, max_samples=100)
-    save(fig, "rdms.png", f"RDMs of test set {first} (first 100 samples) and of the poses "
-                          "(paper figures 5, 6)")
+    return fig, (f"RDMs of test set {set_name} (first 100 samples at most) for every model and "
+                 "for the ground-truth poses (paper figures 5 and 6)")
 
-    # rowwise RSA under the three conditions (figure 7)
-    n_min = min(len(sets[t]) for t in tests)
-    crit = float(rho_critical(n_min, alpha))
-    fig = Figure(figsize=(13, 9))
+
+def fig_rsa_conditions(fi: FigureInputs):
+    """Rho traces, cumulative significant samples and box plots per condition (figure 7)."""
+    from multipred import plots
+
+    crit = _rho_critical(fi)
+    fig = _figure((13, 9))
     axes = fig.subplots(3, 3)
+    colours = fi.colours(fi.models)
     for j, cond in enumerate(CONDITIONS):
-        rhos = {LABELS.get(m, m): _pooled(arrays[m], "rho", tests, cond) for m in names}
-        sig = {LABELS.get(m, m): (_pooled(arrays[m], "p", tests, cond) < alpha)
-               & (_pooled(arrays[m], "rho", tests, cond) > 0) for m in names}
+        rhos = {LABELS.get(m, m): fi.pooled(m, "rho", cond) for m in fi.models}
+        sig = {LABELS.get(m, m): (fi.pooled(m, "p", cond) < fi.alpha)
+               & (fi.pooled(m, "rho", cond) > 0) for m in fi.models}
         plots.plot_rho_traces(rhos, rho_critical=crit, ax=axes[0, j], colors=colours)
         plots.plot_cumulative_significant(sig, ax=axes[1, j], colors=colours)
         plots.plot_rho_boxplots(rhos, rho_critical=crit, ax=axes[2, j], colors=colours)
         axes[0, j].set_title(COND_TITLE[cond])
-    fig.tight_layout()
-    save(fig, "rsa_conditions.png", "Per-sample Spearman rho over all test sets, cumulative "
-                                    "significant samples and box plots, for both modalities, "
-                                    f"vision only and touch only; green: p < {alpha} at n = "
-                                    f"{n_min} (paper figure 7)")
+    return fig, ("Per-sample Spearman rho over all test sets, the cumulative count of "
+                 "significant samples, and box plots, with both modalities, vision only and "
+                 f"touch only; green line: p < {fi.alpha} (paper figure 7)")
 
-    # MultiPredNet per test set (figure 6 lower panel)
-    if "multipred" in arrays:
-        rhos = {t: arrays["multipred"][f"rho/{t}/both"] for t in tests}
-        fig = plots.plot_rho_boxplots(rhos, rho_critical=crit,
-                                      colors=["b", "r", "g", "m", "c", "y"][:len(tests)])
-        fig.axes[0].set_title("MultiPredNet: rho per test set")
-        save(fig, "rsa_per_set.png", "MultiPredNet's per-sample rho in each test set (paper "
-                                     "figure 6)")
 
-    # reconstruction (figures 8 to 11)
-    gen = [m for m in names if f"mse/{first}/both/visual" in arrays[m]]
-    if gen:
-        fig = Figure(figsize=(12, 4.5))
-        axes = fig.subplots(1, 2)
-        for ax, mod in zip(axes, ("tactile", "visual")):
-            mse = {LABELS.get(m, m): {c: _pooled(arrays[m], "mse", tests, f"{c}/{mod}")
-                                      for c in CONDITIONS} for m in gen}
-            plots.plot_mse_boxplots(mse, ax=ax, colors=[MODEL_COLOURS[m] for m in gen],
-                                    title=f"{mod} reconstruction")
-        fig.tight_layout()
-        save(fig, "reconstruction_mse.png", "Reconstruction MSE of each modality under the "
-                                            "three conditions (paper figure 8)")
-        fig = Figure(figsize=(12, 4.5))
-        axes = fig.subplots(1, 2)
-        for ax, (mod, cond) in zip(axes, (("tactile", "visual"), ("visual", "tactile"))):
-            mse = {LABELS.get(m, m): np.concatenate(
-                [arrays[m][f"mse/{t}/{cond}/{mod}"] for t in tests]) for m in gen}
-            plots.plot_mse_traces(mse, ax=ax, colors=[MODEL_COLOURS[m] for m in gen],
-                                  title=f"{mod} rebuilt from {cond} only")
-        fig.tight_layout()
-        save(fig, "reconstruction_traces.png", "Per-sample error of the missing modality "
-                                               "rebuilt from the other (paper figure 9)")
-        ds = sets[first]
-        k = arrays[gen[0]][f"recon/{first}/tactile/visual"].shape[0]
-        truth = np.asarray(ds.visual[:k])
-        recs = {f"{LABELS.get(m, m)} ({c} only)": arrays[m][f"recon/{first}/{c}/visual"]
-                for m in gen for c in ("visual", "tactile")}
-        fig = plots.plot_image_reconstructions(truth, recs, sample_ids=list(range(k)),
-                                               image_shape=truth.shape[1:])
-        save(fig, "reconstruction_images.png", f"Images of test set {first} and their "
-                                               "reconstructions with vision only and with touch "
-                                               "only (paper figure 10)")
-        # tactile in the models' scaled units: the preprocessed input is what was rebuilt
-        tac_truth = arrays[gen[0]].get(f"input/{first}/tactile")
-        if tac_truth is not None:
-            recs = {f"{LABELS.get(m, m)} ({c} only)": arrays[m][f"recon/{first}/{c}/tactile"]
-                    for m in gen for c in ("visual", "tactile")}
-            fig = plots.plot_tactile_reconstructions(tac_truth, recs, sample_ids=list(range(k)))
-            save(fig, "reconstruction_tactile.png", f"Tactile vectors of test set {first} and "
-                                                    "their reconstructions (paper figure 11)")
+def fig_rsa_per_set(fi: FigureInputs, model: str = "multipred"):
+    """One model's per-sample rho in each test set (figure 6, lower panel)."""
+    from multipred import plots
 
-    # view cells (figure 12) and ROC (figure 13)
-    if "multipred" in arrays and "viewcell/cell" in arrays["multipred"]:
-        arr = arrays["multipred"]
-        res = rebuild_viewcells(arr, pose_thr)
-        fig = Figure(figsize=(10, 10))
-        axes = fig.subplots(2, 1)
-        plots.plot_relocalisation_quiver(res.poses, res, set_starts=arr["viewcell/set_starts"],
-                                         ax=axes[0])
-        plots.plot_viewcell_index(res, set_starts=arr["viewcell/set_starts"], ax=axes[1])
-        fig.tight_layout()
-        save(fig, "viewcells.png", "View-cell memory over the test sets in sequence: poses "
-                                   "with re-localisations starred, and the view-cell index of "
-                                   "each sample (paper figure 12)")
-    if "multipred" in arrays and "roc/tp" in arrays["multipred"]:
-        arr = arrays["multipred"]
-        roc = rebuild_roc(arr, pose_thr)
-        fig = plots.plot_roc_summary(roc, arr["roc/pose_distances"], arr["roc/distances"])
-        save(fig, "roc_2_3.png", "Place recognition between test sets 2 and 3: pose and "
-                                 "representation distances with the chosen matches, ROC, "
-                                 "geometric mean and confusion matrix (paper figure 13)")
+    if model not in fi.arrays:
+        return None
+    rhos = {t: fi.arrays[model][f"rho/{t}/both"] for t in fi.tests}
+    fig = plots.plot_rho_boxplots(rhos, rho_critical=_rho_critical(fi),
+                                  colors=SET_COLOURS[:len(fi.tests)])
+    fig.axes[0].set_title(f"{LABELS.get(model, model)}: rho per test set")
+    return fig, f"{LABELS.get(model, model)}'s per-sample rho in each test set (paper figure 6)"
+
+
+def fig_reconstruction_mse(fi: FigureInputs):
+    """Reconstruction MSE of each modality under the three conditions (figure 8)."""
+    from multipred import plots
+
+    gen = fi.generative
+    if not gen:
+        return None
+    fig = _figure((12, 4.5))
+    axes = fig.subplots(1, 2)
+    for ax, mod in zip(axes, ("tactile", "visual")):
+        mse = {LABELS.get(m, m): {c: fi.pooled(m, "mse", f"{c}/{mod}") for c in CONDITIONS}
+               for m in gen}
+        plots.plot_mse_boxplots(mse, ax=ax, colors=fi.colours(gen), title=f"{mod} reconstruction")
+    return fig, "Reconstruction MSE of each modality under the three conditions (paper figure 8)"
+
+
+def fig_reconstruction_traces(fi: FigureInputs):
+    """Per-sample error of the missing modality rebuilt from the other (figure 9)."""
+    from multipred import plots
+
+    gen = fi.generative
+    if not gen:
+        return None
+    fig = _figure((12, 4.5))
+    axes = fig.subplots(1, 2)
+    for ax, (mod, cond) in zip(axes, (("tactile", "visual"), ("visual", "tactile"))):
+        mse = {LABELS.get(m, m): fi.pooled(m, "mse", f"{cond}/{mod}") for m in gen}
+        plots.plot_mse_traces(mse, ax=ax, colors=fi.colours(gen),
+                              title=f"{mod} rebuilt from {cond} only")
+    return fig, "Per-sample error of the missing modality rebuilt from the other (paper figure 9)"
+
+
+def fig_reconstruction_images(fi: FigureInputs):
+    """Example images and their reconstructions under drop-out (figure 10)."""
+    from multipred import plots
+
+    gen = fi.generative
+    if not gen:
+        return None
+    first = fi.tests[0]
+    k = fi.arrays[gen[0]][f"recon/{first}/tactile/visual"].shape[0]
+    truth = np.asarray(fi.sets[first].visual[:k])
+    recs = {f"{LABELS.get(m, m)} ({c} only)": fi.arrays[m][f"recon/{first}/{c}/visual"]
+            for m in gen for c in ("visual", "tactile")}
+    fig = plots.plot_image_reconstructions(truth, recs, sample_ids=list(range(k)),
+                                           image_shape=truth.shape[1:])
+    return fig, (f"The first images of {first} and their reconstructions from vision only and "
+                 "from touch only (paper figure 10)")
+
+
+def fig_reconstruction_tactile(fi: FigureInputs):
+    """Example tactile vectors and their reconstructions under drop-out (figure 11)."""
+    from multipred import plots
+
+    gen = fi.generative
+    if not gen:
+        return None
+    first = fi.tests[0]
+    truth = fi.arrays[gen[0]][f"input/{first}/tactile"]
+    recs = {f"{LABELS.get(m, m)} ({c} only)": fi.arrays[m][f"recon/{first}/{c}/tactile"]
+            for m in gen for c in ("visual", "tactile")}
+    fig = plots.plot_tactile_reconstructions(truth, recs, sample_ids=list(range(len(truth))))
+    return fig, (f"The first tactile vectors of {first} (min-max scaled, as the models see "
+                 "them) and their reconstructions (paper figure 11)")
+
+
+def fig_viewcells(fi: FigureInputs, model: str = "multipred"):
+    """View-cell memory over the test sets in sequence (figure 12)."""
+    from multipred import plots
+
+    arr = fi.arrays.get(model, {})
+    if "viewcell/cell" not in arr:
+        return None
+    res = rebuild_viewcells(arr, fi.pose_threshold)
+    starts = arr["viewcell/set_starts"]
+    fig = _figure((10, 10))
+    axes = fig.subplots(2, 1)
+    plots.plot_relocalisation_quiver(res.poses, res, set_starts=starts, ax=axes[0])
+    plots.plot_viewcell_index(res, set_starts=starts, ax=axes[1])
+    return fig, (f"{LABELS.get(model, model)} view-cell memory over the test sets in sequence: "
+                 "poses with re-localisations starred, and each sample's view-cell index "
+                 "(paper figure 12)")
+
+
+def fig_roc(fi: FigureInputs, model: str = "multipred"):
+    """Place recognition between test sets 2 and 3 (figure 13)."""
+    from multipred import plots
+
+    arr = fi.arrays.get(model, {})
+    if "roc/tp" not in arr:
+        return None
+    roc = rebuild_roc(arr, fi.pose_threshold)
+    fig = plots.plot_roc_summary(roc, arr["roc/pose_distances"], arr["roc/distances"])
+    return fig, (f"{LABELS.get(model, model)} between test sets 2 and 3: pose and representation "
+                 "distances with the chosen matches, ROC, geometric mean and confusion matrix "
+                 "(paper figure 13)")
+
+
+FIGURES = {"trajectories": fig_trajectories, "rdms": fig_rdms,
+           "rsa_conditions": fig_rsa_conditions, "rsa_per_set": fig_rsa_per_set,
+           "reconstruction_mse": fig_reconstruction_mse,
+           "reconstruction_traces": fig_reconstruction_traces,
+           "reconstruction_images": fig_reconstruction_images,
+           "reconstruction_tactile": fig_reconstruction_tactile,
+           "viewcells": fig_viewcells, "roc_2_3": fig_roc}
+
+
+def make_figures(folder: Path, fi: FigureInputs) -> list[tuple[str, str]]:
+    """Save every figure the run supports as PNG into ``folder``; return ``[(path, caption)]``
+    with paths relative to the folder's parent (the report's folder)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for name, fn in FIGURES.items():
+        made = fn(fi)
+        if made is None:
+            continue
+        fig, caption = made
+        fig.savefig(folder / f"{name}.png", dpi=90, bbox_inches="tight")
+        out.append((f"{folder.name}/{name}.png", caption))
     return out

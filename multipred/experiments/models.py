@@ -179,18 +179,15 @@ class TemplateEntry(_Entry):
     def represent(self, inputs, tag=""):
         return None
 
-    def _split(self, inputs):
-        vis = inputs.get("visual")
-        if vis is not None:
-            vis = vis.reshape((vis.shape[0],) + self.image_shape)
-        return vis, inputs.get("tactile")
-
     def distances(self, query, reference, tags=("", "")):
         from multipred.baselines.templates import TemplateMatcher
 
-        qv, qt = self._split(query)
-        rv, rt = self._split(reference)
-        return TemplateMatcher().distances(images=qv, tactile=qt, ref_images=rv, ref_tactile=rt)
+        # ViTa-SLAM's combination: visual error / 0.25 plus the tactile error; under drop-out
+        # only the remaining modality's error
+        weight = 1.0 if "tactile" in query else 0.0
+        matcher = TemplateMatcher(visual_scale=0.25, tactile_weight=weight,
+                                  image_shape=self.image_shape)
+        return matcher.distances(query, reference)
 
 
 def make_entry(name: str, profile: Profile, seed: int, image_shape) -> _Entry:

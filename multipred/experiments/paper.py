@@ -28,7 +28,7 @@ CLAIMS = {
     "mpn_significant_tactile": "MultiPredNet stays significant for most samples with touch only",
     "mpn_best_visual_reconstruction": "MultiPredNet has the lowest visual reconstruction error",
     "jmvae_kl_best_tactile_reconstruction": "JMVAE-kl has the lowest tactile reconstruction error",
-    "random_control_null": "random representations show no correlation with pose",
+    "random_control_null": "random representations give (almost) no significant samples",
     "sim_all_sets_significant": "MultiPredNet's mean rho clears the per-sample significance line "
                                 "(p < alpha at the set's n) in every simulated test set",
     "sim_loop_closures": "the view-cell memory finds loop closures between sets 2-3, 5-6 and 5-1",

@@ -124,6 +124,10 @@ def render_markdown(m: dict, figures: list[tuple[str, str]]) -> str:
         p = m["paper"]["sim_roc"]
         lines.append(f"| paper (MultiPredNet) | {p['auc']} | {p['best_threshold']} | "
                      f"{_pct(p['precision'])} | {_pct(p['recall'])} | {_pct(p['f1'])} | - | - |")
+    skipped = {k: v["roc_2_3_skipped"] for k, v in models.items() if v.get("roc_2_3_skipped")}
+    if skipped:
+        lines += ["", "ROC between test sets 2 and 3 not computed for: "
+                  + "; ".join(f"{LABELS.get(k, k)} ({why})" for k, why in skipped.items())]
     vc_models = {k: v["viewcells"] for k, v in models.items() if v.get("viewcells")}
     if vc_models:
         lines += ["", "## View-cell memory over the test sets in sequence", "",
@@ -155,9 +159,10 @@ def write_report(folder: Path, *, suite, profile, sets, test_names, metrics, eva
                       metrics=metrics, stages=stages, seed=seed, data=data)
     figures = []
     try:
-        from multipred.experiments.figures import make_figures
+        from multipred.experiments.figures import FigureInputs, load_eval_arrays, make_figures
 
-        figures = make_figures(folder / "figures", m, sets, test_names, eval_dirs)
+        fi = FigureInputs(metrics=m, sets=sets, arrays=load_eval_arrays(eval_dirs))
+        figures = make_figures(folder / "figures", fi)
     except ImportError as exc:  # matplotlib missing: the report still has every number
         log.warning("figures skipped: %s", exc)
     (folder / "metrics.json").write_text(json.dumps(m, indent=1, default=_json_default))

@@ -59,6 +59,21 @@ class RunResults:
                              expected_format="multipred.eval", max_version=1)
         return arrays
 
+    def figure_inputs(self):
+        """What :mod:`multipred.experiments.figures` draws from (every model's arrays)."""
+        from multipred.experiments.figures import FigureInputs
+
+        return FigureInputs(metrics=self.metrics, sets=self.sets,
+                            arrays={m: self.arrays(m) for m in self.models})
+
+    def figure(self, name: str, **kwargs):
+        """One of the report's figures by name (see ``figures.FIGURES``): ``(Figure, caption)``."""
+        from multipred.experiments.figures import FIGURES
+
+        if name not in FIGURES:
+            raise ValueError(f"unknown figure {name!r}; choose from {sorted(FIGURES)}")
+        return FIGURES[name](self.figure_inputs(), **kwargs)
+
     def trained_model(self, model: str):
         """The runner entry of a trained model (``.model`` is the MultiPredNet / JMVAE object)."""
         from multipred.experiments.models import make_entry
