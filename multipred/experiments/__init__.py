@@ -5,7 +5,8 @@
 """
 
 from multipred.experiments.profiles import PAPER, PROFILES, QUICK, Profile, get_profile
-from multipred.experiments.results import RunResults
+from multipred.experiments.results import RunResults, notebook_run
 from multipred.experiments.runner import reproduce
 
-__all__ = ["PAPER", "PROFILES", "QUICK", "Profile", "RunResults", "get_profile", "reproduce"]
+__all__ = ["PAPER", "PROFILES", "QUICK", "Profile", "RunResults", "get_profile", "notebook_run",
+           "reproduce"]

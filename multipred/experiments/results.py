@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from functools import cached_property
 from pathlib import Path
 
@@ -74,6 +75,10 @@ class RunResults:
             raise ValueError(f"unknown figure {name!r}; choose from {sorted(FIGURES)}")
         return FIGURES[name](self.figure_inputs(), **kwargs)
 
+    def stage_summary(self, name: str) -> dict:
+        """The summary a stage stored in its marker (e.g. ``"train-multipred"``: its history)."""
+        return json.loads((self._stage(name) / MARKER).read_text()).get("summary", {})
+
     def trained_model(self, model: str):
         """The runner entry of a trained model (``.model`` is the MultiPredNet / JMVAE object)."""
         from multipred.experiments.models import make_entry
@@ -86,3 +91,23 @@ class RunResults:
         if entry.trainable:
             entry.load(self._stage(f"train-{model}"))
         return entry
+
+
+def notebook_run(out=None, *, suite: str = "sim", scale: float | None = None,
+                 epochs: int | None = None, quiet: bool = True) -> RunResults:
+    """The quick-profile run that the notebooks share: computed by the first notebook that asks,
+    reused (from its stage cache) by the others.
+
+    The folder defaults to ``runs/notebooks`` in the current folder's parent (the checkout when
+    a notebook runs from ``notebooks/``) or ``$MULTIPRED_NOTEBOOK_RUN``; ``scale`` and ``epochs``
+    default to ``$MULTIPRED_NOTEBOOK_SCALE`` (0.05) and ``$MULTIPRED_NOTEBOOK_EPOCHS`` (4), small
+    enough for the test suite. Use ``scale=0.1, epochs=10`` for the full quick profile.
+    """
+    from multipred.experiments.runner import reproduce
+
+    if out is None:
+        out = os.environ.get("MULTIPRED_NOTEBOOK_RUN") or (Path.cwd().parent / "runs" / "notebooks")
+    scale = float(os.environ.get("MULTIPRED_NOTEBOOK_SCALE", 0.05)) if scale is None else scale
+    epochs = int(os.environ.get("MULTIPRED_NOTEBOOK_EPOCHS", 4)) if epochs is None else epochs
+    reproduce(suite, "quick", out, scale=scale, epochs=epochs, quiet=quiet)
+    return RunResults(out)
