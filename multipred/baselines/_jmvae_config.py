@@ -1,0 +1,112 @@
+"""Configuration checks and the model-file reader of the JMVAE baselines (no torch import here)."""
+
+from __future__ import annotations
+
+import json
+import pickle
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+
+from multipred._io import FileFormatError
+from multipred._validation import check_positive_int
+
+LIKELIHOODS = ("bernoulli", "gaussian")
+
+
+def check_layers(modalities) -> dict[str, list[int]]:
+    """Validate ``{name: [hidden sizes, input side first]}``; return a clean copy."""
+    if not isinstance(modalities, Mapping) or len(modalities) == 0:
+        raise ValueError("modalities must be a non-empty dict mapping modality name to a list of "
+                         f"hidden layer sizes, got {modalities!r}")
+    out = {}
+    for name, sizes in modalities.items():
+        if not isinstance(name, str) or not name or "." in name:
+            raise ValueError(f"modality names must be non-empty strings without '.', got {name!r}")
+        if isinstance(sizes, (str, bytes)) or not hasattr(sizes, "__iter__"):
+            raise ValueError(f"modalities[{name!r}] must be a list of layer sizes, got {sizes!r}")
+        sizes = [check_positive_int(s, f"modalities[{name!r}] layer size") for s in sizes]
+        if not sizes:
+            raise ValueError(f"modalities[{name!r}] needs at least one hidden layer size")
+        out[name] = sizes
+    return out
+
+
+def check_likelihoods(likelihoods, modalities, defaults) -> dict[str, str]:
+    """Fill in the per-modality likelihood names and refuse unknown names or values."""
+    given = {} if likelihoods is None else dict(likelihoods)
+    unknown = [m for m in given if m not in modalities]
+    if unknown:
+        raise ValueError(f"likelihoods has unknown modality name(s) {unknown}; "
+                         f"this model knows {list(modalities)}")
+    out = {}
+    for m in modalities:
+        v = given.get(m, defaults.get(m, "gaussian"))
+        if v not in LIKELIHOODS:
+            raise ValueError(f"likelihoods[{m!r}] must be one of {list(LIKELIHOODS)}, got {v!r}")
+        out[m] = v
+    return out
+
+
+def read_model_file(cls, path, torch):
+    """Load and validate a file written by ``JMVAE.save``; return the model."""
+    from multipred.baselines.jmvae import FORMAT, FORMAT_VERSION
+
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no such file: {path}")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except (RuntimeError, EOFError, OSError, ValueError, KeyError, pickle.UnpicklingError,
+            zipfile.BadZipFile) as exc:
+        raise FileFormatError(f"{path}: cannot be read as a JMVAE model file "
+                              f"(truncated, corrupt or another kind of file?): {exc}") from exc
+    if not isinstance(payload, dict) or "format" not in payload:
+        raise FileFormatError(f"{path}: not a multipred JMVAE file (no 'format' entry)")
+    if payload["format"] != FORMAT:
+        raise FileFormatError(f"{path}: holds a {payload['format']!r} file, expected {FORMAT!r}")
+    version = payload.get("format_version")
+    if not isinstance(version, int) or version < 1 or version > FORMAT_VERSION:
+        raise FileFormatError(f"{path}: format_version {version!r} is not supported "
+                              f"(this multipred reads versions 1 to {FORMAT_VERSION})")
+    try:
+        header = json.loads(payload["header"])
+        params = dict(header["params"])
+        input_dims = {str(k): int(v) for k, v in header["input_dims"].items()}
+        state = payload["state_dict"]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise FileFormatError(f"{path}: damaged header: {exc}") from exc
+    try:
+        model = cls(**params)
+    except (TypeError, ValueError) as exc:
+        raise FileFormatError(f"{path}: invalid configuration in the header: {exc}") from exc
+    if list(input_dims) != list(model.modalities):
+        raise FileFormatError(f"{path}: input_dims names {list(input_dims)} do not match the "
+                              f"modalities {list(model.modalities)}")
+    for m, d in input_dims.items():
+        if d < 1:
+            raise FileFormatError(f"{path}: input_dims[{m!r}] = {d} is not a positive size")
+    model._build(input_dims)
+    expected = model._net.state_dict()
+    if not isinstance(state, Mapping):
+        raise FileFormatError(f"{path}: state_dict is a {type(state).__name__}, not a dict")
+    missing = [k for k in expected if k not in state]
+    extra = [k for k in state if k not in expected]
+    if missing or extra:
+        raise FileFormatError(f"{path}: tensor names do not match the configuration; missing "
+                              f"{missing[:5]}, unexpected {extra[:5]}")
+    for k, ref in expected.items():
+        t = state[k]
+        if not isinstance(t, torch.Tensor) or tuple(t.shape) != tuple(ref.shape):
+            shape = tuple(t.shape) if isinstance(t, torch.Tensor) else type(t).__name__
+            raise FileFormatError(f"{path}: tensor {k!r} has shape {shape}, expected "
+                                  f"{tuple(ref.shape)}")
+        if t.dtype != ref.dtype:
+            raise FileFormatError(f"{path}: tensor {k!r} has dtype {t.dtype}, expected {ref.dtype}")
+        if not bool(torch.isfinite(t).all()):
+            raise FileFormatError(f"{path}: tensor {k!r} holds NaN or infinite values")
+    model._net.load_state_dict(state)
+    model._net.eval()
+    model.n_epochs_ = int(header.get("n_epochs", 0))
+    model.history_ = {str(k): [float(x) for x in v] for k, v in header.get("history", {}).items()}
+    return model

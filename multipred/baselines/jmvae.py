@@ -1,0 +1,423 @@
+"""JMVAE-zero and JMVAE-kl (Suzuki, Nakayama and Matsuo 2017), the paper's baselines.
+
+A NumPy-in / NumPy-out estimator with the same interface as MultiPredNet. Torch is imported
+lazily (``multipred._optional.require``): this module imports without torch, and creating a
+:class:`JMVAE` without it raises an ImportError naming the ``multipred[jmvae]`` extra.
+
+See ``docs/jmvae.md`` for the architecture, the objectives, the defaults and their sources.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import logging
+import math
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from multipred._optional import require
+from multipred._progress import progress
+from multipred._validation import (check_data, check_positive_float, check_positive_int,
+                                   n_samples)
+
+log = logging.getLogger(__name__)
+
+FORMAT = "multipred.jmvae"
+FORMAT_VERSION = 1
+KINDS = ("zero", "kl")
+MISSING = ("joint-zeros", "unimodal")
+DTYPES = ("float32", "float64")
+DEFAULT_MODALITIES = {"visual": [1000, 300], "tactile": [50, 20]}
+DEFAULT_LIKELIHOODS = {"visual": "bernoulli", "tactile": "gaussian"}
+
+
+def _torch():
+    return require("torch", "JMVAE")
+
+
+@contextmanager
+def _num_threads(torch, n):
+    """Run the block with ``n`` torch intra-op threads, then restore the previous count."""
+    if n is None:
+        yield
+        return
+    old = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
+
+
+def _check_choice(value, name, choices):
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {list(choices)}, got {value!r}")
+    return value
+
+
+class JMVAE:
+    """Joint Multimodal VAE: ``kind="zero"`` (Eq. 6) or ``kind="kl"`` (Eq. 7).
+
+    Parameters
+    ----------
+    kind : {"zero", "kl"}
+        JMVAE-zero: the joint encoder only; a missing modality is fed as zeros. JMVAE-kl: plus one
+        unimodal encoder per modality, pulled towards the joint posterior with weight ``alpha``.
+    modalities : dict, optional
+        Modality name -> hidden layer sizes, input side first (MultiPredNet's convention).
+        Default ``{"visual": [1000, 300], "tactile": [50, 20]}``, the paper's sizes. Any number
+        of modalities; names must not contain ".".
+    latent : int
+        Size of the Gaussian latent (paper: 100).
+    alpha : float
+        Weight of the unimodal KL terms of Eq. 7 (JMVAE-kl only). Default 0.1 (MultiVae's
+        default; the issue's example).
+    likelihoods : dict, optional
+        Modality name -> ``"bernoulli"`` (sigmoid outputs, cross-entropy; for data in [0, 1]
+        such as images) or ``"gaussian"`` (fixed variance ``gaussian_var``). Default: bernoulli
+        for ``"visual"``, gaussian for every other modality.
+    gaussian_var : float
+        Fixed variance of the Gaussian likelihoods. Default 0.5, which makes ``-log p`` the
+        summed squared error (the authors' lab's later JMVAE code).
+    gaussian_output : {"sigmoid", "linear"}
+        Output of Gaussian decoders: sigmoid (default, as in that code) or linear.
+    activation : {"relu", "leaky_relu"}
+        Hidden-layer activation (leaky slope 0.2). The paper does not say; default ReLU.
+    lr : float
+        Adam learning rate. Default 5e-5 (the authors' lab's later JMVAE code).
+    warmup_epochs : int
+        KL warm-up: in epoch ``e`` (counted from 0 over the model's whole training) every KL term
+        is weighted by ``min(1, e / warmup_epochs)``; 0 switches warm-up off. Default 10
+        (MultiVae's JMVAE).
+    dtype : {"float32", "float64"}
+        Precision of the parameters and the arithmetic.
+    n_threads : int, optional
+        Torch intra-op threads used inside ``fit`` / ``transform`` / ``reconstruct``; the
+        previous setting is restored afterwards. None leaves torch's setting alone.
+    seed : int
+        Seeds the initial weights, the minibatch order and the reparameterisation noise. On CPU
+        the same seed (and thread count) gives the same model.
+
+    Attributes
+    ----------
+    input_dims_ : dict
+        Modality name -> number of input features, set by the first ``fit``.
+    history_ : dict
+        Per-epoch minibatch-mean terms: ``"loss"``, ``"kl_prior"``, ``"nll_<m>"``, ``"kl_<m>"``
+        (kl only) and ``"beta"`` (the warm-up weight), each a list with one value per epoch.
+    n_epochs_ : int
+        Epochs trained so far (over every call of ``fit``).
+    """
+
+    def __init__(self, kind: str = "kl", modalities: dict | None = None, latent: int = 100,
+                 alpha: float = 0.1, likelihoods: dict | None = None, gaussian_var: float = 0.5,
+                 gaussian_output: str = "sigmoid", activation: str = "relu", lr: float = 5e-5,
+                 warmup_epochs: int = 10, dtype: str = "float32", n_threads: int | None = None,
+                 seed: int = 0):
+        from multipred.baselines._jmvae_config import check_layers, check_likelihoods
+
+        self.kind = _check_choice(kind, "kind", KINDS)
+        self.modalities = check_layers(DEFAULT_MODALITIES if modalities is None else modalities)
+        self.latent = check_positive_int(latent, "latent")
+        self.alpha = check_positive_float(alpha, "alpha", allow_zero=True)
+        self.likelihoods = check_likelihoods(likelihoods, self.modalities, DEFAULT_LIKELIHOODS)
+        self.gaussian_var = check_positive_float(gaussian_var, "gaussian_var")
+        self.gaussian_output = _check_choice(gaussian_output, "gaussian_output",
+                                             ("sigmoid", "linear"))
+        self.activation = _check_choice(activation, "activation", ("relu", "leaky_relu"))
+        self.lr = check_positive_float(lr, "lr")
+        self.warmup_epochs = check_positive_int(warmup_epochs, "warmup_epochs", minimum=0)
+        self.dtype = _check_choice(str(np.dtype(dtype)) if dtype in (np.float32, np.float64)
+                                   else dtype, "dtype", DTYPES)
+        self.n_threads = (None if n_threads is None
+                          else check_positive_int(n_threads, "n_threads"))
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+        self.seed = int(seed)
+        self._torch = _torch()  # fail early, naming the extra, if torch is missing
+        self.input_dims_: dict[str, int] | None = None
+        self.history_: dict[str, list[float]] = {}
+        self.n_epochs_ = 0
+        self._net = None
+        self._opt = None
+        self._noise = None
+        self._order_rng = None
+
+    # ------------------------------------------------------------------ configuration
+    def get_params(self) -> dict:
+        """The constructor arguments, JSON-serialisable (``JMVAE(**m.get_params())`` rebuilds)."""
+        return {"kind": self.kind, "modalities": {m: list(v) for m, v in self.modalities.items()},
+                "latent": self.latent, "alpha": self.alpha,
+                "likelihoods": dict(self.likelihoods), "gaussian_var": self.gaussian_var,
+                "gaussian_output": self.gaussian_output, "activation": self.activation,
+                "lr": self.lr, "warmup_epochs": self.warmup_epochs, "dtype": self.dtype,
+                "n_threads": self.n_threads, "seed": self.seed}
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"JMVAE({args})"
+
+    @property
+    def _tdtype(self):
+        return getattr(self._torch, self.dtype)
+
+    def _check_fitted(self):
+        if self._net is None:
+            raise ValueError("this JMVAE is not fitted yet: call fit(data) first")
+
+    def _build(self, input_dims: dict[str, int]) -> None:
+        from multipred.baselines._jmvae_nets import JMVAENet
+
+        torch = self._torch
+        self.input_dims_ = {m: int(input_dims[m]) for m in self.modalities}
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(self.seed)
+            self._net = JMVAENet(self.kind, self.input_dims_, self.modalities, self.latent,
+                                 self.activation, dtype=self._tdtype)
+        self._opt = None
+        self._noise = None
+        self._order_rng = None
+
+    def _beta(self, epoch: int) -> float:
+        if self.warmup_epochs == 0:
+            return 1.0
+        return min(1.0, epoch / self.warmup_epochs)
+
+    # ------------------------------------------------------------------ training
+    def fit(self, data, epochs: int = 200, batch_size: int = 10, *, shuffle: bool = True,
+            progress: bool = True) -> JMVAE:
+        """Train on ``data`` (every modality present) with Adam; continue if already fitted.
+
+        Parameters
+        ----------
+        data : dict
+            Modality name -> ``(n, d_m)`` array. Bernoulli modalities must lie in [0, 1].
+        epochs : int
+            Passes over the data (paper: 200).
+        batch_size : int
+            Minibatch size (paper: 10). The last minibatch of an epoch may be smaller.
+        shuffle : bool
+            Draw a new minibatch order every epoch (seeded).
+        progress : bool
+            Show a progress bar over epochs.
+
+        Returns
+        -------
+        self
+
+        Raises
+        ------
+        FloatingPointError
+            The loss became NaN or infinite; the model is restored to the start of that epoch.
+        """
+        torch = self._torch
+        epochs = check_positive_int(epochs, "epochs")
+        batch_size = check_positive_int(batch_size, "batch_size")
+        known = (self.input_dims_ if self.input_dims_ is not None
+                 else {m: None for m in self.modalities})
+        X = check_data(data, known=known, required=True, dtype=self.dtype)
+        for m, x in X.items():
+            if self.likelihoods[m] == "bernoulli" and (x.min() < 0.0 or x.max() > 1.0):
+                raise ValueError(
+                    f"data[{m!r}] must lie in [0, 1] for a Bernoulli likelihood, got values in "
+                    f"[{x.min():.4g}, {x.max():.4g}]; scale it or use likelihoods={{{m!r}: "
+                    f"'gaussian'}}")
+        if self._net is None:
+            self._build({m: x.shape[1] for m, x in X.items()})
+        with _num_threads(torch, self.n_threads):
+            self._train(X, epochs, batch_size, shuffle, progress)
+        return self
+
+    def _train(self, X, epochs, batch_size, shuffle, show):
+        from multipred.baselines import _jmvae_losses as L
+
+        torch = self._torch
+        net = self._net
+        n = n_samples(X)
+        T = {m: torch.from_numpy(np.ascontiguousarray(x)) for m, x in X.items()}
+        names = list(self.modalities)
+        if self._opt is None:
+            self._opt = torch.optim.Adam(net.parameters(), lr=self.lr, fused=True)
+        if self._noise is None:
+            self._noise = torch.Generator().manual_seed(self.seed + 1)
+            self._order_rng = np.random.default_rng(self.seed + 2)
+        net.train()
+        net.set_direct(True)
+        bar = progress(range(epochs), enable=show, desc=f"JMVAE-{self.kind}", unit="epoch")
+        try:
+            for _ in bar:
+                epoch = self.n_epochs_
+                beta = self._beta(epoch)
+                snapshot = (copy.deepcopy(net.state_dict()),
+                            copy.deepcopy(self._opt.state_dict()))
+                order = self._order_rng.permutation(n) if shuffle else np.arange(n)
+                sums: dict[str, float] = {}
+                for start in range(0, n, batch_size):
+                    idx = torch.from_numpy(order[start:start + batch_size])
+                    xs = [T[m].index_select(0, idx) for m in names]
+                    terms = self._step(L, net, names, xs, beta)
+                    loss = float(terms["loss"])
+                    if not math.isfinite(loss):
+                        net.load_state_dict(snapshot[0])
+                        self._opt.load_state_dict(snapshot[1])
+                        raise FloatingPointError(
+                            f"JMVAE loss became {loss} in epoch {epoch}; the model was restored "
+                            f"to the start of that epoch: lower lr (now {self.lr:g})")
+                    k = len(idx)
+                    for key, v in terms.items():
+                        sums[key] = sums.get(key, 0.0) + float(v) * k
+                for key, v in sums.items():
+                    self.history_.setdefault(key, []).append(v / n)
+                self.history_.setdefault("beta", []).append(beta)
+                self.n_epochs_ += 1
+                bar.set_postfix(loss=f"{sums['loss'] / n:.4g}")
+                log.debug("JMVAE-%s epoch %d: loss %.6g", self.kind, epoch, sums["loss"] / n)
+        finally:
+            net.set_direct(False)
+            net.eval()
+
+    def _step(self, L, net, names, xs, beta):
+        """One Adam step on the minibatch ``xs`` (tensors in the order of ``names``)."""
+        torch = self._torch
+        net.begin_step()
+        terms = self._terms(L, net, names, xs, beta)
+        terms["loss"].backward()
+        net.check_step()
+        self._opt.step()
+        return {k: v.detach() for k, v in terms.items()}
+
+    def _terms(self, L, net, names, xs, beta, eps=None):
+        """Loss terms for one minibatch; ``eps`` overrides the reparameterisation noise."""
+        torch = self._torch
+        mu, logvar = net.joint(xs)
+        if eps is None:
+            eps = torch.randn(mu.shape, generator=self._noise, dtype=mu.dtype)
+        z = mu + torch.exp(0.5 * logvar) * eps
+        pre = net.decode(z)
+        nlls = {m: L.nll(pre[m], x, self.likelihoods[m], gaussian_var=self.gaussian_var,
+                         gaussian_output=self.gaussian_output) for m, x in zip(names, xs)}
+        kl_uni = None
+        if self.kind == "kl":
+            kl_uni = {}
+            for m, x in zip(names, xs):
+                mu_m, logvar_m = net.unimodal[m]([x])
+                kl_uni[m] = L.kl_diag_gaussians(mu, logvar, mu_m, logvar_m)
+        return L.negative_objective(L.kl_standard_normal(mu, logvar), nlls, kl_uni,
+                                    alpha=self.alpha, beta=beta)
+
+    # ------------------------------------------------------------------ inference
+    def _posterior(self, X: dict, missing: str):
+        """Posterior mean and log-variance (tensors) for validated inputs ``X``."""
+        torch = self._torch
+        net = self._net
+        names = list(self.modalities)
+        given = [m for m in names if m in X]
+        n = n_samples(X)
+        if missing == "unimodal" and len(given) < len(names):
+            if self.kind != "kl":
+                raise ValueError("missing='unimodal' needs a JMVAE-kl model (kind='kl'); "
+                                 "JMVAE-zero has only the joint encoder: use 'joint-zeros'")
+            if len(given) != 1:
+                raise ValueError(f"missing='unimodal' needs exactly one modality (or all of "
+                                 f"{names}), got {given}; use missing='joint-zeros'")
+            m = given[0]
+            return net.unimodal[m]([torch.from_numpy(X[m])])
+        xs = [torch.from_numpy(X[m]) if m in X
+              else torch.zeros((n, self.input_dims_[m]), dtype=self._tdtype) for m in names]
+        return net.joint(xs)
+
+    def _batched(self, data, missing, batch_size, fn):
+        torch = self._torch
+        self._check_fitted()
+        _check_choice(missing, "missing", MISSING)
+        batch_size = check_positive_int(batch_size, "batch_size")
+        X = check_data(data, known=self.input_dims_, dtype=self.dtype)
+        n = n_samples(X)
+        outs = []
+        with _num_threads(torch, self.n_threads), torch.inference_mode():
+            self._net.eval()
+            for start in range(0, n, batch_size):
+                chunk = {m: np.ascontiguousarray(x[start:start + batch_size])
+                         for m, x in X.items()}
+                outs.append(fn(*self._posterior(chunk, missing)))
+        return outs
+
+    def transform(self, data, missing: str = "joint-zeros", *, batch_size: int = 1024):
+        """Mean of the posterior: the ``(n, latent)`` representation.
+
+        Parameters
+        ----------
+        data : dict
+            Any non-empty subset of the modalities (drop-out = leaving one out).
+        missing : {"joint-zeros", "unimodal"}
+            How a missing modality is handled. ``"joint-zeros"`` (the paper's protocol, both
+            kinds): the joint encoder with zeros in its place. ``"unimodal"`` (kl only, exactly
+            one modality given): that modality's unimodal encoder. With every modality present
+            both use the joint encoder.
+        batch_size : int
+            Samples encoded at once (memory only; results do not depend on it).
+
+        Returns
+        -------
+        ndarray (n, latent), the model's dtype.
+        """
+        outs = self._batched(data, missing, batch_size, lambda mu, logvar: mu.numpy().copy())
+        return np.concatenate(outs, axis=0)
+
+    def reconstruct(self, data, missing: str = "joint-zeros", *, batch_size: int = 1024) -> dict:
+        """Every modality decoded from the posterior mean of ``data``.
+
+        Parameters are those of :meth:`transform`. Returns a dict modality name -> ``(n, d_m)``
+        array holding the mean of ``p(x_m | z)`` (probabilities for Bernoulli modalities).
+        """
+        from multipred.baselines._jmvae_losses import output_mean
+
+        def decode(mu, logvar):
+            pre = self._net.decode(mu)
+            return {m: output_mean(v, self.likelihoods[m], self.gaussian_output).numpy().copy()
+                    for m, v in pre.items()}
+
+        outs = self._batched(data, missing, batch_size, decode)
+        return {m: np.concatenate([o[m] for o in outs], axis=0) for m in self.modalities}
+
+    # ------------------------------------------------------------------ files
+    def save(self, path) -> Path:
+        """Write the model to ``path`` atomically (torch state dict + JSON header).
+
+        The file is a ``torch.save`` archive of plain containers (no pickled classes) that
+        :meth:`load` reads with ``weights_only=True``. The Adam moments are not saved: ``fit``
+        after ``load`` restarts them.
+        """
+        from multipred._io import atomic_write
+        from multipred import __version__
+
+        torch = self._torch
+        self._check_fitted()
+        header = {"format": FORMAT, "format_version": FORMAT_VERSION,
+                  "multipred_version": __version__, "params": self.get_params(),
+                  "input_dims": self.input_dims_, "n_epochs": self.n_epochs_,
+                  "history": self.history_}
+        payload = {"format": FORMAT, "format_version": FORMAT_VERSION,
+                   "header": json.dumps(header, sort_keys=True),
+                   "state_dict": {k: v.detach().clone() for k, v in
+                                  self._net.state_dict().items()}}
+        return atomic_write(path, lambda tmp: torch.save(payload, tmp))
+
+    @classmethod
+    def load(cls, path) -> JMVAE:
+        """Read a model written by :meth:`save`, checking kind, version and every shape.
+
+        Raises
+        ------
+        FileNotFoundError
+            No such file.
+        multipred._io.FileFormatError
+            Not a JMVAE file, a newer format version, a truncated file, or tensors whose names,
+            shapes or dtypes do not match the configuration in the header.
+        """
+        from multipred.baselines._jmvae_config import read_model_file
+
+        return read_model_file(cls, path, _torch())
