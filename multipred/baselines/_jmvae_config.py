@@ -71,8 +71,12 @@ def read_model_file(cls, path, torch):
                               f"(this multipred reads versions 1 to {FORMAT_VERSION})")
     try:
         header = json.loads(payload["header"])
+        order = [str(m) for m in header["modality_order"]]
         params = dict(header["params"])
-        input_dims = {str(k): int(v) for k, v in header["input_dims"].items()}
+        # the modality order fixes how the encoder branches are concatenated: restore it
+        params["modalities"] = {m: params["modalities"][m] for m in order}
+        params["likelihoods"] = {m: params["likelihoods"][m] for m in order}
+        input_dims = {m: int(header["input_dims"][m]) for m in order}
         state = payload["state_dict"]
     except (KeyError, TypeError, ValueError) as exc:
         raise FileFormatError(f"{path}: damaged header: {exc}") from exc

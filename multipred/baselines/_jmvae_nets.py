@@ -126,6 +126,7 @@ class JMVAENet(nn.Module):
         names = list(input_dims)
         self.names = names
         self.kind = kind
+        self._linears = None
         self.joint = Encoder(names, input_dims, layers, latent, activation, dtype=dtype)
         self.unimodal = nn.ModuleDict()
         if kind == "kl":
@@ -137,8 +138,10 @@ class JMVAENet(nn.Module):
                     dtype=dtype) for m in names})
 
     def linears(self):
-        """Every :class:`Linear` of the network."""
-        return [mod for mod in self.modules() if isinstance(mod, Linear)]
+        """Every :class:`Linear` of the network (the list is built once)."""
+        if self._linears is None:
+            self._linears = [mod for mod in self.modules() if isinstance(mod, Linear)]
+        return self._linears
 
     def set_direct(self, on: bool) -> None:
         """Switch the in-place gradient path on (allocating the buffers once) or off."""

@@ -398,10 +398,11 @@ class JMVAE:
         self._check_fitted()
         header = {"format": FORMAT, "format_version": FORMAT_VERSION,
                   "multipred_version": __version__, "params": self.get_params(),
+                  "modality_order": list(self.modalities),
                   "input_dims": self.input_dims_, "n_epochs": self.n_epochs_,
                   "history": self.history_}
         payload = {"format": FORMAT, "format_version": FORMAT_VERSION,
-                   "header": json.dumps(header, sort_keys=True),
+                   "header": json.dumps(header),  # key order matters (modality order)
                    "state_dict": {k: v.detach().clone() for k, v in
                                   self._net.state_dict().items()}}
         return atomic_write(path, lambda tmp: torch.save(payload, tmp))
