@@ -5,8 +5,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from multipred.baselines import JMVAE  # noqa: E402
-from multipred.baselines import _jmvae_losses as L  # noqa: E402
+from multipred.baselines import JMVAE
+from multipred.baselines import _jmvae_losses as L
 
 RNG = np.random.default_rng(7)
 

@@ -6,13 +6,13 @@ from scipy.stats import spearmanr
 
 torch = pytest.importorskip("torch")
 
-from multipred._io import FileFormatError  # noqa: E402
-from multipred.baselines import JMVAE  # noqa: E402
-from multipred.data import make_synthetic  # noqa: E402
+from multipred._io import FileFormatError
+from multipred.baselines import JMVAE
+from multipred.data import make_synthetic
 
 LAYERS = {"visual": [48, 24], "tactile": [16, 8]}
-SMALL = dict(modalities=LAYERS, latent=8, lr=2e-3, warmup_epochs=3, gaussian_var=0.05, n_threads=1,
-             seed=0)
+SMALL = {"modalities": LAYERS, "latent": 8, "lr": 2e-3, "warmup_epochs": 3, "gaussian_var": 0.05,
+         "n_threads": 1, "seed": 0}
 
 
 @pytest.fixture(scope="module")
@@ -106,7 +106,7 @@ def test_unimodal_dropout_kl(synth, fitted, given):
 
 
 def test_three_modalities_and_float64():
-    data, poses = make_synthetic(120, dims={"a": 20, "b": 12, "c": 8}, seed=2)
+    data, _ = make_synthetic(120, dims={"a": 20, "b": 12, "c": 8}, seed=2)
     m = JMVAE(kind="kl", modalities={"a": [16, 8], "b": [8], "c": [6, 4, 3]}, latent=4,
               likelihoods={"a": "bernoulli"}, gaussian_output="linear", dtype="float64",
               lr=3e-3, warmup_epochs=0, n_threads=1, seed=0)

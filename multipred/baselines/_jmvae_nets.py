@@ -13,6 +13,8 @@ that fills it. Direct mode computes exactly the same products (``grad_W = g.T @ 
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -75,7 +77,7 @@ class MLP(nn.Module):
 
     def __init__(self, sizes: list[int], activation: str, act_last: bool, dtype=None):
         super().__init__()
-        self.layers = nn.ModuleList(Linear(a, b, dtype=dtype) for a, b in zip(sizes[:-1], sizes[1:]))
+        self.layers = nn.ModuleList(Linear(a, b, dtype=dtype) for a, b in pairwise(sizes))
         self.activation = activation
         self.act_last = act_last
 

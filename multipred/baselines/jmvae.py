@@ -20,8 +20,12 @@ import numpy as np
 
 from multipred._optional import require
 from multipred._progress import progress
-from multipred._validation import (check_data, check_positive_float, check_positive_int,
-                                   n_samples)
+from multipred._validation import (
+    check_data,
+    check_positive_float,
+    check_positive_int,
+    n_samples,
+)
 
 log = logging.getLogger(__name__)
 
@@ -281,7 +285,6 @@ class JMVAE:
 
     def _step(self, L, net, names, xs, beta):
         """One Adam step on the minibatch ``xs`` (tensors in the order of ``names``)."""
-        torch = self._torch
         net.begin_step()
         terms = self._terms(L, net, names, xs, beta)
         terms["loss"].backward()
@@ -391,8 +394,8 @@ class JMVAE:
         :meth:`load` reads with ``weights_only=True``. The Adam moments are not saved: ``fit``
         after ``load`` restarts them.
         """
-        from multipred._io import atomic_write
         from multipred import __version__
+        from multipred._io import atomic_write
 
         torch = self._torch
         self._check_fitted()
