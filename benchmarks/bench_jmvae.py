@@ -132,6 +132,7 @@ def main(argv=None):
     ap.add_argument("--epochs", type=int, default=200)
     ap.add_argument("--steps", type=int, default=None, help="timed minibatches per config")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--kind", choices=["zero", "kl", "both"], default="both")
     args = ap.parse_args(argv)
     steps = args.steps or (4 if args.quick else 30)
     warm = 3 if args.quick else 5
@@ -157,7 +158,8 @@ def main(argv=None):
                 ("direct grads + foreach Adam", True, False),
                 ("autograd + foreach Adam (textbook)", False, False)]
     summary = {}
-    for kind in ("zero", "kl"):
+    kinds = ("zero", "kl") if args.kind == "both" else (args.kind,)
+    for kind in kinds:
         print(f"JMVAE-{kind}")
         best = {}
         for _ in range(reps):  # alternate the variants; keep each one's fastest repetition
