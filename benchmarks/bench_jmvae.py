@@ -124,6 +124,17 @@ def time_transform(kind, data, threads):
     return len(data["visual"]) / (time.perf_counter() - t)
 
 
+def time_fit(kind, data, threads, batch, steps):
+    """Seconds per step of ``JMVAE.fit`` itself: one epoch on ``steps * batch`` samples."""
+    sub = {k: v[:steps * batch] for k, v in data.items()}
+    m = JMVAE(kind=kind, modalities=PAPER, latent=100, n_threads=threads, seed=0)
+    m.fit({k: v[:2 * batch] for k, v in data.items()}, epochs=1, batch_size=batch,
+          progress=False)  # builds the network and Adam state
+    t = time.perf_counter()
+    m.fit(sub, epochs=1, batch_size=batch, progress=False)
+    return (time.perf_counter() - t) / steps
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="a short smoke run (few steps)")
@@ -181,6 +192,11 @@ def main(argv=None):
               f"{28 * n_params / 1e9:.2f} GB a step (7 x 4 B x params) in {opt * 1e3:.1f} ms "
               f"({28 * n_params / opt / 1e9:.1f} GB/s): {opt * total_steps / 60:.1f} min over "
               f"{total_steps} steps; forward + backward add {fb * total_steps / 60:.1f} min")
+        n_fit = min(steps, samples // args.batch)
+        t_fit = time_fit(kind, data, args.threads, args.batch, n_fit)
+        print(f"  JMVAE.fit itself, one epoch of {n_fit} steps: {t_fit * 1e3:.1f} ms/step "
+              f"(includes validation, the per-epoch snapshot and the history; "
+              f"x{t_fit / step:.2f} of the bare step)")
         other = 1 if args.threads != 1 else 2
         s1 = min(time_variant(kind, data, direct=True, fused=True, threads=other,
                               batch=args.batch, steps=steps, warm=warm)[0] for _ in range(reps))

@@ -263,12 +263,28 @@ def test_fit_arguments_refused(synth):
 def test_divergence_stops_and_restores(synth):
     data, _ = synth
     small = {k: v[:30] for k, v in data.items()}
-    m = JMVAE(kind="zero", **SMALL).fit(small, epochs=1, progress=False)
-    before = m.transform(small)
-    m.lr = 1e30  # a huge step: the parameters blow up within the epoch
-    m._opt.param_groups[0]["lr"] = 1e30
+    m = JMVAE(kind="kl", **SMALL).fit(small, epochs=2, progress=False)
+    twin = JMVAE(kind="kl", **SMALL).fit(small, epochs=2, progress=False)
+    m._opt.param_groups[0]["lr"] = 1e30  # a huge step: the parameters blow up in the epoch
     with pytest.raises(FloatingPointError, match="lower lr"):
         m.fit(small, epochs=3, progress=False)
-    assert m.n_epochs_ in (1, 2)
-    if m.n_epochs_ == 1:
-        np.testing.assert_array_equal(m.transform(small), before)
+    assert m.n_epochs_ == 2 and len(m.history_["loss"]) == 2
+    np.testing.assert_array_equal(m.transform(small), twin.transform(small))
+    for p, q in zip(m._net.parameters(), twin._net.parameters()):
+        st, st2 = m._opt.state[p], twin._opt.state[q]
+        assert torch.equal(p, q)
+        assert all(torch.equal(st[k], st2[k]) for k in ("exp_avg", "exp_avg_sq", "step"))
+
+
+def test_divergence_in_the_first_epoch_leaves_the_initial_weights(synth):
+    data, _ = synth
+    small = {k: v[:30] for k, v in data.items()}
+    m = JMVAE(kind="zero", **{**SMALL, "lr": 1e30})
+    with pytest.raises(FloatingPointError, match="lower lr"):
+        m.fit(small, epochs=1, progress=False)
+    assert m.n_epochs_ == 0 and m.input_dims_ is None
+    with pytest.raises(ValueError, match="not fitted"):
+        m.transform(small)
+    m.lr = 1e-3  # the same object trains normally afterwards
+    m.fit(small, epochs=1, progress=False)
+    assert m.n_epochs_ == 1

@@ -9,7 +9,6 @@ See ``docs/jmvae.md`` for the architecture, the objectives, the defaults and the
 
 from __future__ import annotations
 
-import copy
 import json
 import logging
 import math
@@ -60,6 +59,47 @@ def _check_choice(value, name, choices):
     if value not in choices:
         raise ValueError(f"{name} must be one of {list(choices)}, got {value!r}")
     return value
+
+
+class _Snapshot:
+    """Parameters and Adam state at the start of an epoch, kept in buffers reused every epoch.
+
+    Copying into persistent buffers costs one memory pass (tens of ms at the paper's sizes);
+    a ``deepcopy`` of the state dicts would allocate ~400 MB afresh every epoch.
+    """
+
+    def __init__(self):
+        self.params = None
+        self.state = None
+
+    def take(self, net, opt):
+        params = list(net.parameters())
+        if self.params is None:
+            self.params = [p.detach().clone() for p in params]
+        else:
+            for buf, p in zip(self.params, params):
+                buf.copy_(p.detach())
+        old = self.state or {}
+        self.state = {}
+        for i, p in enumerate(params):
+            st = opt.state.get(p)
+            if not st:
+                continue
+            prev = old.get(i, {})
+            self.state[i] = {k: (prev[k].copy_(v) if k in prev and prev[k].shape == v.shape
+                                 else v.detach().clone()) for k, v in st.items()}
+
+    def restore(self, net, opt):
+        params = list(net.parameters())
+        for buf, p in zip(self.params, params):
+            p.detach().copy_(buf)
+        for i, p in enumerate(params):
+            if i in self.state:
+                st = opt.state[p]
+                for k, v in self.state[i].items():
+                    st[k].copy_(v)
+            else:
+                opt.state.pop(p, None)
 
 
 class JMVAE:
@@ -229,10 +269,16 @@ class JMVAE:
                     f"data[{m!r}] must lie in [0, 1] for a Bernoulli likelihood, got values in "
                     f"[{x.min():.4g}, {x.max():.4g}]; scale it or use likelihoods={{{m!r}: "
                     f"'gaussian'}}")
-        if self._net is None:
+        fresh = self._net is None
+        if fresh:
             self._build({m: x.shape[1] for m, x in X.items()})
         with _num_threads(torch, self.n_threads):
-            self._train(X, epochs, batch_size, shuffle, progress)
+            try:
+                self._train(X, epochs, batch_size, shuffle, progress)
+            except FloatingPointError:
+                if fresh and self.n_epochs_ == 0:  # back to "not fitted", as before the call
+                    self._net = self._opt = self.input_dims_ = None
+                raise
         return self
 
     def _train(self, X, epochs, batch_size, shuffle, show):
@@ -250,13 +296,13 @@ class JMVAE:
             self._order_rng = np.random.default_rng(self.seed + 2)
         net.train()
         net.set_direct(True)
+        snapshot = _Snapshot()
         bar = progress(range(epochs), enable=show, desc=f"JMVAE-{self.kind}", unit="epoch")
         try:
             for _ in bar:
                 epoch = self.n_epochs_
                 beta = self._beta(epoch)
-                snapshot = (copy.deepcopy(net.state_dict()),
-                            copy.deepcopy(self._opt.state_dict()))
+                snapshot.take(net, self._opt)
                 order = self._order_rng.permutation(n) if shuffle else np.arange(n)
                 sums: dict[str, float] = {}
                 for start in range(0, n, batch_size):
@@ -265,8 +311,7 @@ class JMVAE:
                     terms = self._step(L, net, names, xs, beta)
                     loss = float(terms["loss"])
                     if not math.isfinite(loss):
-                        net.load_state_dict(snapshot[0])
-                        self._opt.load_state_dict(snapshot[1])
+                        snapshot.restore(net, self._opt)
                         raise FloatingPointError(
                             f"JMVAE loss became {loss} in epoch {epoch}; the model was restored "
                             f"to the start of that epoch: lower lr (now {self.lr:g})")
