@@ -265,7 +265,7 @@ def test_divergence_stops_and_restores(synth):
     small = {k: v[:30] for k, v in data.items()}
     m = JMVAE(kind="kl", **SMALL).fit(small, epochs=2, progress=False)
     twin = JMVAE(kind="kl", **SMALL).fit(small, epochs=2, progress=False)
-    m._opt.param_groups[0]["lr"] = 1e30  # a huge step: the parameters blow up in the epoch
+    m.lr = 1e30  # a huge step: the parameters blow up within the epoch
     with pytest.raises(FloatingPointError, match="lower lr"):
         m.fit(small, epochs=3, progress=False)
     assert m.n_epochs_ == 2 and len(m.history_["loss"]) == 2

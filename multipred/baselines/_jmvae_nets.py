@@ -146,13 +146,14 @@ class JMVAENet(nn.Module):
         return self._linears
 
     def set_direct(self, on: bool) -> None:
-        """Switch the in-place gradient path on (allocating the buffers once) or off."""
+        """Switch the in-place gradient path on (allocating the buffers) or off (freeing them)."""
         for layer in self.linears():
             layer.direct = on
-            if on:
-                for p in (layer.weight, layer.bias):
-                    if p.grad is None:
-                        p.grad = torch.zeros_like(p)
+            for p in (layer.weight, layer.bias):
+                if on and p.grad is None:
+                    p.grad = torch.zeros_like(p)
+                elif not on:
+                    p.grad = None
 
     def begin_step(self) -> None:
         """Mark every gradient buffer as stale; the next backward overwrites it."""

@@ -291,6 +291,8 @@ class JMVAE:
         names = list(self.modalities)
         if self._opt is None:
             self._opt = torch.optim.Adam(net.parameters(), lr=self.lr, fused=True)
+        for group in self._opt.param_groups:  # a changed ``self.lr`` takes effect
+            group["lr"] = self.lr
         if self._noise is None:
             self._noise = torch.Generator().manual_seed(self.seed + 1)
             self._order_rng = np.random.default_rng(self.seed + 2)
