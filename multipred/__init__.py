@@ -7,4 +7,6 @@ extra that brings what they need: ``multipred[sim]`` (pybullet, OpenCV) for the 
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__"]
+from multipred.pcn import MultiPredNet  # noqa: E402
+
+__all__ = ["__version__", "MultiPredNet"]

@@ -1,0 +1,142 @@
+"""Numba kernels behind MultiPredNet; each has a plain-NumPy twin in ``_numpy_ops``.
+
+``rowdot`` is the small-batch matrix product ``A @ M.T`` for C-contiguous ``A`` (batch, J) and
+``M`` (K, J): every output element is a dot product over a contiguous row, computed for a tile of
+5 samples x 2 rows of ``M`` at once so that each loaded element of ``M`` feeds five
+multiply-adds, with ``J`` split into blocks that keep the sample tile in L1 cache. The rows of
+``M`` are divided between threads (``prange``), so threads never write the same output.
+At minibatch 10 this beats OpenBLAS, whose small-m GEMM path is slow here (see
+``benchmarks/bench_pcn.py``); large batches go to BLAS instead (the model decides).
+
+The element-wise passes (activation, error, derivative, squared-error sums; cause updates) are
+fused loops. ``fastmath`` allows re-association and FMA contraction but *not* the no-NaN /
+no-inf assumptions, so a diverging run still produces non-finite values that the model detects.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+#: LLVM fast-math flags: re-association and contraction, never "no NaNs" / "no infs"
+FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
+
+#: columns per block in rowdot (sample tile of 5 x BLOCK floats stays in L1)
+BLOCK = 2048
+
+
+@njit(cache=True, fastmath=FASTMATH, parallel=True, boundscheck=False)
+def rowdot(A, M, out, accumulate=False):
+    """``out[b, k] (+)= sum_j A[b, j] * M[k, j]`` (``A @ M.T``) for C-contiguous arrays."""
+    B, J = A.shape
+    K = M.shape[0]
+    zero = np.zeros(1, dtype=out.dtype)[0]
+    n_pairs = K // 2
+    n_chunks = min(n_pairs, 64)
+    B5 = (B // 5) * 5
+    for ch in prange(n_chunks):
+        p0 = (n_pairs * ch) // n_chunks
+        p1 = (n_pairs * (ch + 1)) // n_chunks
+        if not accumulate:
+            for b in range(B):
+                for k in range(2 * p0, 2 * p1):
+                    out[b, k] = zero
+        for j0 in range(0, J, BLOCK):
+            j1 = min(J, j0 + BLOCK)
+            nj = j1 - j0
+            for b0 in range(0, B5, 5):
+                a0 = A[b0, j0:j1]
+                a1 = A[b0 + 1, j0:j1]
+                a2 = A[b0 + 2, j0:j1]
+                a3 = A[b0 + 3, j0:j1]
+                a4 = A[b0 + 4, j0:j1]
+                for p in range(p0, p1):
+                    k = 2 * p
+                    w0 = M[k, j0:j1]
+                    w1 = M[k + 1, j0:j1]
+                    s00 = s01 = s02 = s03 = s04 = zero
+                    s10 = s11 = s12 = s13 = s14 = zero
+                    for j in range(nj):
+                        x0 = w0[j]
+                        x1 = w1[j]
+                        s00 += a0[j] * x0
+                        s01 += a1[j] * x0
+                        s02 += a2[j] * x0
+                        s03 += a3[j] * x0
+                        s04 += a4[j] * x0
+                        s10 += a0[j] * x1
+                        s11 += a1[j] * x1
+                        s12 += a2[j] * x1
+                        s13 += a3[j] * x1
+                        s14 += a4[j] * x1
+                    out[b0, k] += s00
+                    out[b0 + 1, k] += s01
+                    out[b0 + 2, k] += s02
+                    out[b0 + 3, k] += s03
+                    out[b0 + 4, k] += s04
+                    out[b0, k + 1] += s10
+                    out[b0 + 1, k + 1] += s11
+                    out[b0 + 2, k + 1] += s12
+                    out[b0 + 3, k + 1] += s13
+                    out[b0 + 4, k + 1] += s14
+            for b in range(B5, B):  # remaining samples, one at a time
+                ab = A[b, j0:j1]
+                for p in range(p0, p1):
+                    k = 2 * p
+                    w0 = M[k, j0:j1]
+                    w1 = M[k + 1, j0:j1]
+                    s0 = s1 = zero
+                    for j in range(nj):
+                        s0 += ab[j] * w0[j]
+                        s1 += ab[j] * w1[j]
+                    out[b, k] += s0
+                    out[b, k + 1] += s1
+    if K % 2 == 1:  # last row of M when K is odd
+        k = K - 1
+        for b in range(B):
+            s = zero
+            for j in range(J):
+                s += A[b, j] * M[k, j]
+            if accumulate:
+                out[b, k] += s
+            else:
+                out[b, k] = s
+    return out
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def act_error(a, t, leak, e, dd, sse):
+    """Fused ``p = f(a)``, ``e = t - p``, ``dd = e * f'(a)``, ``sse[b] = sum_j e**2``."""
+    B, J = a.shape
+    for b in range(B):
+        s = 0.0
+        for j in range(J):
+            v = a[b, j]
+            if v > 0:
+                err = t[b, j] - v
+                dd[b, j] = err
+            else:
+                err = t[b, j] - leak * v
+                dd[b, j] = leak * err
+            e[b, j] = err
+            s += err * err
+        sse[b] = s
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def update_causes(c, lr, back, e_above):
+    """``c <- c - lr * (2 e_above - 2 back)`` in place."""
+    B, K = c.shape
+    two = 2.0
+    for b in range(B):
+        for k in range(K):
+            c[b, k] -= lr * (two * e_above[b, k] - two * back[b, k])
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def update_latent(z, lr, back):
+    """``z <- z - lr * (-2 back)`` in place."""
+    B, K = z.shape
+    for b in range(B):
+        for k in range(K):
+            z[b, k] -= lr * (-2.0 * back[b, k])

@@ -1,0 +1,60 @@
+"""Plain-NumPy twins of the Numba kernels in :mod:`multipred.pcn._kernels`.
+
+Each function here computes exactly what its kernel namesake computes, written the obvious way
+with NumPy (and BLAS through ``@``). The tests compare every kernel against its twin, and the
+``backend="numpy"`` model runs on these alone.
+
+Conventions (row vectors): causes ``c`` are ``(batch, n_l)``, a layer's weights ``W`` are
+``(n_l, n_below)`` and the layer predicts the layer below as ``f(c @ W)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def rowdot(A, M, out, accumulate=False):
+    """``out[b, k] (+)= sum_j A[b, j] * M[k, j]``, i.e. ``A @ M.T``; returns ``out``."""
+    if accumulate:
+        out += A @ M.T
+    else:
+        out[...] = A @ M.T
+    return out
+
+
+def act_error(a, t, leak, e, dd, sse):
+    """Fused activation, error and derivative pass.
+
+    ``p = f(a)`` with ``f(v) = v`` for ``v > 0`` else ``leak * v``; ``e = t - p``;
+    ``dd = e * f'(a)``; ``sse[b] = sum_j e[b, j]**2``. Writes ``e``, ``dd``, ``sse`` in place.
+    """
+    pos = a > 0
+    p = np.where(pos, a, leak * a)
+    e[...] = t - p
+    dd[...] = np.where(pos, e, leak * e)
+    sse[...] = np.einsum("ij,ij->i", e, e, dtype=np.float64)
+
+
+def update_causes(c, lr, back, e_above):
+    """One gradient step on a layer's causes, in place.
+
+    ``g = -2 back + 2 e_above`` where ``back = ((t - f(cW)) * f'(cW)) @ W.T`` and
+    ``e_above = c - p_above`` (the error of the layer above, whose target is ``c``);
+    ``c <- c - lr * g``.
+    """
+    c -= lr * (2 * e_above - 2 * back)
+
+
+def update_latent(z, lr, back):
+    """Latent step in place: ``g = -2 back`` (bottom-up terms only), ``z <- z - lr * g``."""
+    z -= lr * (-2 * back)
+
+
+def weight_step(W, lr, c, dd):
+    """Weight step in place: ``G = -2 c.T @ dd`` (summed over the batch), ``W <- W - lr * G``."""
+    W -= lr * (-2 * (c.T @ dd))
+
+
+def layer_mse(sse, width):
+    """Per-sample mean squared error of a layer from its per-sample sum of squared errors."""
+    return sse / width

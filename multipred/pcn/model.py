@@ -1,0 +1,761 @@
+"""MultiPredNet: the multimodal predictive-coding network of Pearson et al. (2021).
+
+One module per sensory modality (a stack of layers, input side first) and one shared latent
+layer that predicts the top layer of every module. Row-vector convention: a layer's causes ``c``
+are ``(batch, n_l)``, its weights ``W`` are ``(n_l, n_below)`` and it predicts the layer below as
+``f(c @ W)``. Energies are plain sums of squared errors; every gradient carries the factor 2.
+See ``docs/pcn.md`` for the equations as implemented.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import numbers
+from collections.abc import Mapping
+
+import numpy as np
+
+from multipred._progress import progress as _progress_bar
+from multipred._validation import (check_array, check_data, check_positive_float,
+                                   check_positive_int, n_samples)
+from multipred.pcn._ops import BACKENDS, SMALL_BATCH, get_ops
+
+log = logging.getLogger(__name__)
+
+#: the authors' learning rates (REFERENCE section 1); other modality names get the visual ones
+PAPER_CAUSE_LR = {"visual": 4e-4, "tactile": 4e-3, "latent": 4e-4}
+PAPER_WEIGHT_LR = {"visual": 1e-4, "tactile": 1e-3, "latent": 1e-4}
+DEFAULT_CAUSE_LR = 4e-4
+DEFAULT_WEIGHT_LR = 1e-4
+
+#: the authors' test-time criteria on per-sample MEAN squared errors: module layers input side
+#: first, then the latent -> top error of that modality
+REFERENCE_TOL = {"visual": (1e-3, 1e-3, 1e-3), "tactile": (1e-4, 2e-3, 3e-3)}
+#: criterion for layers the paper gives none for (other modality names or depths)
+DEFAULT_TOL = 1e-3
+
+ACTIVATIONS = ("leaky_relu", "relu")
+
+
+class TrainingDivergedError(ValueError):
+    """The energy became non-finite during :meth:`MultiPredNet.fit`; lower a learning rate."""
+
+
+class _State:
+    """Causes of a batch: ``c[m][l]`` ``(B, n_l)`` per modality and layer, and ``z`` ``(B, K)``."""
+
+    __slots__ = ("c", "z")
+
+    def __init__(self, c, z):
+        self.c = c
+        self.z = z
+
+    def take(self, keep):
+        return _State({m: [x[keep] for x in cs] for m, cs in self.c.items()}, self.z[keep])
+
+
+class _Workspace:
+    """Pre-allocated per-batch-size buffers for one inference step."""
+
+    def __init__(self, net, B):
+        dt = net._dtype
+        self.B = B
+        self.a, self.e, self.dd, self.sse, self.back = {}, {}, {}, {}, {}
+        for m, sizes in net._sizes.items():
+            widths = [net.input_dims_[m]] + list(sizes[:-1])
+            self.a[m] = [np.empty((B, w), dt) for w in widths]
+            self.e[m] = [np.empty((B, w), dt) for w in widths]
+            self.dd[m] = [np.empty((B, w), dt) for w in widths]
+            self.sse[m] = [np.empty(B, np.float64) for _ in widths]
+            self.back[m] = [np.empty((B, s), dt) for s in sizes]
+        K = net.latent
+        self.az = {m: np.empty((B, s[-1]), dt) for m, s in net._sizes.items()}
+        self.ez = {m: np.empty((B, s[-1]), dt) for m, s in net._sizes.items()}
+        self.ddz = {m: np.empty((B, s[-1]), dt) for m, s in net._sizes.items()}
+        self.ssez = {m: np.empty(B, np.float64) for m in net._sizes}
+        self.backz = {m: np.empty((B, K), dt) for m in net._sizes}
+        self.backz_sum = np.empty((B, K), dt)
+
+
+class MultiPredNet:
+    """Multimodal predictive-coding network (MultiPredNet) with Hebbian-like local learning.
+
+    Parameters
+    ----------
+    modalities : dict
+        Modality name -> list of layer sizes, input side first, e.g.
+        ``{"visual": [1000, 300], "tactile": [50, 20]}``. Any number of modalities; the name
+        ``"latent"`` is reserved.
+    latent : int
+        Size of the shared latent ("multisensory") layer.
+    cause_lr, weight_lr : float or dict, optional
+        Learning rates of the causes and of the weights: one float for everything, or a dict
+        with a key for every modality and ``"latent"``. Default: the authors' values (visual
+        4e-4 / 1e-4, tactile 4e-3 / 1e-3, latent 4e-4 / 1e-4; any other modality name gets the
+        visual values).
+    cause_init : float
+        Constant every cause starts from (training and inference).
+    activation : {"leaky_relu", "relu"}
+        ``f`` of every prediction. The authors' code uses leaky ReLU, the paper's text ReLU.
+    leak : float
+        Negative slope of the leaky ReLU, in [0, 1) (ignored for ``"relu"``).
+    dtype : {"float32", "float64"}
+        Floating-point type of weights, causes and computations.
+    seed : int, numpy.random.Generator or None
+        Seeds the weight initialisation and the per-epoch shuffles; the same seed gives the
+        same model. ``random_state`` is accepted as an alias.
+    backend : {"auto", "numba", "numpy"}
+        ``"numba"`` runs the Numba kernels (BLAS for large batches), ``"numpy"`` the plain NumPy
+        twin; ``"auto"`` picks Numba unless its JIT is disabled (``NUMBA_DISABLE_JIT=1``).
+
+    Attributes
+    ----------
+    weights : dict
+        Modality -> list of ``(n_l, n_{l-1})`` arrays; ``l = 0`` predicts the input.
+    latent_weights : dict
+        Modality -> ``(latent, n_top)`` array.
+    input_dims_ : dict
+        Modality -> input width, set by :meth:`initialize` / :meth:`fit`.
+    history_ : list of dict
+        One entry per training epoch: ``{"epoch", "energy", "mse"}`` (see :meth:`fit`).
+    n_iter_ : ndarray
+        Inference iterations each sample used in the last :meth:`transform`.
+    """
+
+    def __init__(self, modalities, latent=100, cause_lr=None, weight_lr=None, cause_init=0.1,
+                 activation="leaky_relu", leak=0.2, dtype="float32", seed=0, backend="auto",
+                 random_state=None):
+        if random_state is not None:
+            seed = random_state
+        self.modalities = _check_modalities(modalities)
+        self.latent = check_positive_int(latent, "latent")
+        self._sizes = self.modalities
+        self.cause_lr = cause_lr
+        self.weight_lr = weight_lr
+        self._cause_lr = _resolve_rates(cause_lr, self.modalities, PAPER_CAUSE_LR,
+                                        DEFAULT_CAUSE_LR, "cause_lr")
+        self._weight_lr = _resolve_rates(weight_lr, self.modalities, PAPER_WEIGHT_LR,
+                                         DEFAULT_WEIGHT_LR, "weight_lr")
+        if isinstance(cause_init, bool) or not isinstance(cause_init, numbers.Real) \
+                or not np.isfinite(cause_init):
+            raise ValueError(f"cause_init must be a finite number, got {cause_init!r}")
+        self.cause_init = float(cause_init)
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {ACTIVATIONS}, got {activation!r}")
+        self.activation = activation
+        leak = check_positive_float(leak, "leak", allow_zero=True)
+        if leak >= 1:
+            raise ValueError(f"leak must be in [0, 1), got {leak!r}")
+        self.leak = leak
+        try:
+            dt = np.dtype(dtype)
+        except TypeError as exc:
+            raise ValueError(f"dtype must be 'float32' or 'float64', got {dtype!r}") from exc
+        if dt not in (np.float32, np.float64):
+            raise ValueError(f"dtype must be 'float32' or 'float64', got {dtype!r}")
+        self.dtype = dt.name
+        self._dtype = dt
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        self.backend = backend
+        if seed is not None and not isinstance(seed, np.random.Generator):
+            seed = check_positive_int(seed, "seed", minimum=0)
+        self.seed = seed
+        self._rng = np.random.default_rng(seed)
+        self.weights = None
+        self.latent_weights = None
+        self.input_dims_ = None
+        self.history_ = []
+        self.n_iter_ = None
+        self._train = None  # per-sample training causes (a _State over the training set)
+
+    # ------------------------------------------------------------------ configuration
+    @property
+    def _slope(self):
+        return 0.0 if self.activation == "relu" else self.leak
+
+    def get_params(self) -> dict:
+        """The constructor keywords as a JSON-serialisable dict (``seed`` only if an int)."""
+        return {"modalities": {m: list(s) for m, s in self.modalities.items()},
+                "latent": self.latent, "cause_lr": dict(self._cause_lr),
+                "weight_lr": dict(self._weight_lr), "cause_init": self.cause_init,
+                "activation": self.activation, "leak": self.leak, "dtype": self.dtype,
+                "seed": self.seed if isinstance(self.seed, int) else None,
+                "backend": self.backend}
+
+    def __repr__(self):
+        mods = ", ".join(f"{m}: {s}" for m, s in self.modalities.items())
+        return f"MultiPredNet({{{mods}}}, latent={self.latent}, dtype={self.dtype})"
+
+    @property
+    def is_initialized(self) -> bool:
+        """True once weights exist (after :meth:`initialize`, :meth:`fit` or :meth:`load`)."""
+        return self.weights is not None
+
+    # ------------------------------------------------------------------ weights
+    def initialize(self, input_dims):
+        """Draw Glorot-uniform weights for the given input widths and forget any training.
+
+        ``W ~ U(-r, r)``, ``r = sqrt(6 / (n_l + n_{l-1}))``; drawn in float64 from the model's
+        generator (modalities in order, layers input side first, then the latent matrices) and
+        cast to ``dtype``.
+
+        Parameters
+        ----------
+        input_dims : dict
+            Modality name -> number of input features; every modality must be given.
+
+        Returns
+        -------
+        self
+        """
+        if not isinstance(input_dims, Mapping):
+            raise ValueError(f"input_dims must be a dict modality -> int, got "
+                             f"{type(input_dims).__name__}")
+        unknown = [k for k in input_dims if k not in self.modalities]
+        missing = [k for k in self.modalities if k not in input_dims]
+        if unknown or missing:
+            raise ValueError(f"input_dims must name exactly the modalities "
+                             f"{list(self.modalities)}; unknown {unknown}, missing {missing}")
+        dims = {m: check_positive_int(input_dims[m], f"input_dims[{m!r}]")
+                for m in self.modalities}
+        rng = self._rng
+        weights = {}
+        for m, sizes in self.modalities.items():
+            below = [dims[m]] + list(sizes[:-1])
+            weights[m] = [_glorot(rng, n, nb).astype(self._dtype) for n, nb in zip(sizes, below)]
+        latent_w = {m: _glorot(rng, self.latent, s[-1]).astype(self._dtype)
+                    for m, s in self.modalities.items()}
+        self.weights = weights
+        self.latent_weights = latent_w
+        self.input_dims_ = dims
+        self.history_ = []
+        self._train = None
+        return self
+
+    def _checked_weights(self):
+        """Validate (possibly user-replaced) weights; return contiguous arrays of our dtype."""
+        if not self.is_initialized:
+            raise ValueError("this MultiPredNet is not fitted yet: call fit() (or initialize())"
+                             " before transform() or reconstruct()")
+        for m, sizes in self.modalities.items():
+            ws = self.weights.get(m) if isinstance(self.weights, Mapping) else None
+            if ws is None or len(ws) != len(sizes):
+                raise ValueError(f"weights[{m!r}] must be a list of {len(sizes)} arrays")
+            below = [self.input_dims_[m]] + list(sizes[:-1])
+            for i, (n, nb) in enumerate(zip(sizes, below)):
+                ws[i] = self._fix_weight(ws[i], (n, nb), f"weights[{m!r}][{i}]")
+            self.latent_weights[m] = self._fix_weight(
+                self.latent_weights.get(m), (self.latent, sizes[-1]), f"latent_weights[{m!r}]")
+
+    def _fix_weight(self, W, shape, name):
+        if W is None:
+            raise ValueError(f"{name} is missing")
+        W = check_array(W, name, ndim=2)
+        if W.shape != shape:
+            raise ValueError(f"{name} must have shape {shape}, got {W.shape}")
+        if W.dtype != self._dtype or not W.flags.c_contiguous or not W.flags.writeable:
+            W = np.array(W, dtype=self._dtype, order="C")
+        return W
+
+    def _transposes(self, ops, batch):
+        """Transposed copies of the weights the Numba forward kernel reads (None elsewhere)."""
+        WT, WzT = {}, {}
+        for m in self.modalities:
+            WT[m] = [np.ascontiguousarray(W.T) if ops.needs_transpose
+                     and ops.use_kernel(batch, W) else None for W in self.weights[m]]
+            Wz = self.latent_weights[m]
+            WzT[m] = (np.ascontiguousarray(Wz.T) if ops.needs_transpose
+                      and ops.use_kernel(batch, Wz) else None)
+        return WT, WzT
+
+    # ------------------------------------------------------------------ one inference step
+    def _new_state(self, B):
+        v = self._dtype.type(self.cause_init)
+        c = {m: [np.full((B, s), v, self._dtype) for s in sizes]
+             for m, sizes in self.modalities.items()}
+        return _State(c, np.full((B, self.latent), v, self._dtype))
+
+    def _errors(self, ops, st, x, ws, WT, WzT, with_back):
+        """All prediction errors (and back-projections) of the current state; nothing moves."""
+        slope = self._dtype.type(self._slope)
+        for m, sizes in self.modalities.items():
+            Ws = self.weights[m]
+            cs = st.c[m]
+            for i in range(len(sizes)):
+                target = x[m] if i == 0 else cs[i - 1]
+                ops.forward(cs[i], Ws[i], WT[m][i], ws.a[m][i])
+                ops.act_error(ws.a[m][i], target, slope, ws.e[m][i], ws.dd[m][i], ws.sse[m][i])
+                if with_back:
+                    ops.back(ws.dd[m][i], Ws[i], ws.back[m][i])
+            Wz = self.latent_weights[m]
+            ops.forward(st.z, Wz, WzT[m], ws.az[m])
+            ops.act_error(ws.az[m], cs[-1], slope, ws.ez[m], ws.ddz[m], ws.ssez[m])
+            if with_back:
+                ops.back(ws.ddz[m], Wz, ws.backz[m])
+
+    def _update(self, ops, st, ws, present):
+        """Move every layer at once from the gradients held in ``ws``."""
+        dt = self._dtype.type
+        for m, sizes in self.modalities.items():
+            lr = dt(self._cause_lr[m])
+            cs = st.c[m]
+            for i in range(len(sizes)):
+                above = ws.e[m][i + 1] if i + 1 < len(sizes) else ws.ez[m]
+                ops.update_causes(cs[i], lr, ws.back[m][i], above)
+        acc = ws.backz_sum
+        first = True
+        for m in present:
+            if first:
+                acc[...] = ws.backz[m]
+                first = False
+            else:
+                acc += ws.backz[m]
+        if not first:
+            ops.update_latent(st.z, dt(self._cause_lr["latent"]), acc)
+
+    def _step(self, ops, st, x, ws, WT, WzT, present):
+        self._errors(ops, st, x, ws, WT, WzT, True)
+        self._update(ops, st, ws, present)
+
+    # ------------------------------------------------------------------ training
+    def fit(self, data, epochs=200, batch_size=10, inference_steps=20, shuffle=True,
+            progress=True, reset_causes=False):
+        """Train on ``data`` following the authors' procedure; continue if already trained.
+
+        For each minibatch: ``inference_steps`` synchronous cause updates (all gradients first,
+        then every layer moves), then one weight update from each layer's own bottom-up error.
+        Every training sample keeps its own causes for the whole training set, warm-started
+        from epoch to epoch (and from one ``fit`` call to the next when the number of samples is
+        unchanged and ``reset_causes`` is false). With ``shuffle`` the minibatches are drawn from
+        a fresh permutation every epoch; each sample still keeps its own causes.
+
+        Parameters
+        ----------
+        data : dict
+            Modality -> ``(n, d_m)`` array; every modality is required.
+        epochs, batch_size, inference_steps : int
+            Passes over the data, samples per minibatch (the last one may be smaller), cause
+            updates per minibatch.
+        shuffle : bool
+            Reshuffle the minibatch composition every epoch.
+        progress : bool
+            Show a progress bar (also off when ``MULTIPRED_NO_PROGRESS`` is set).
+        reset_causes : bool
+            Restart the training causes at ``cause_init`` even if they could be continued.
+
+        Returns
+        -------
+        self
+
+        Notes
+        -----
+        ``history_`` gets one dict per epoch: ``"epoch"`` (counting over all ``fit`` calls),
+        ``"energy"`` (mean over samples of the total sum of squared errors, measured just before
+        each weight update) and ``"mse"`` (modality -> per-layer mean squared errors, module
+        layers input side first then latent -> top).
+
+        Raises
+        ------
+        TrainingDivergedError
+            The energy became non-finite; the model is restored to its state before that epoch
+            and the message names the modality and the learning rate to lower.
+        """
+        epochs = check_positive_int(epochs, "epochs")
+        batch_size = check_positive_int(batch_size, "batch_size")
+        inference_steps = check_positive_int(inference_steps, "inference_steps")
+        if self.is_initialized:
+            X = check_data(data, known=self.input_dims_, required=True, dtype=self._dtype)
+        else:
+            X = check_data(data, known={m: None for m in self.modalities}, required=True,
+                           dtype=self._dtype)
+            self.initialize({m: a.shape[1] for m, a in X.items()})
+        X = {m: np.ascontiguousarray(a) for m, a in X.items()}
+        self._checked_weights()
+        n = n_samples(X)
+        if self._train is None or reset_causes or self._train.z.shape[0] != n:
+            if self._train is not None and not reset_causes:
+                log.info("fit: %d samples instead of %d; training causes restart at %g",
+                         n, self._train.z.shape[0], self.cause_init)
+            self._train = self._new_state(n)
+        ops = get_ops(self.backend)
+        B = min(batch_size, n)
+        WT, WzT = self._transposes(ops, B)
+        spaces = {}
+        present = list(self.modalities)
+        bar = _progress_bar(range(epochs), enable=progress, desc="MultiPredNet fit",
+                            unit="epoch")
+        for _ in bar:
+            snapshot = self._snapshot()
+            order = self._rng.permutation(n) if shuffle else np.arange(n)
+            sums = {m: np.zeros(len(s) + 1) for m, s in self.modalities.items()}
+            with np.errstate(over="ignore", invalid="ignore"):
+                for b0 in range(0, n, B):
+                    idx = order[b0:b0 + B]
+                    nb = idx.shape[0]
+                    ws = spaces.get(nb) or spaces.setdefault(nb, _Workspace(self, nb))
+                    st = _State({m: [c[idx] for c in cs] for m, cs in self._train.c.items()},
+                                self._train.z[idx])
+                    x = {m: X[m][idx] for m in self.modalities}
+                    for _s in range(inference_steps):
+                        self._step(ops, st, x, ws, WT, WzT, present)
+                    self._errors(ops, st, x, ws, WT, WzT, False)
+                    self._check_finite(ws, snapshot)
+                    for m in self.modalities:
+                        for i, sse in enumerate(ws.sse[m]):
+                            sums[m][i] += sse.sum()
+                        sums[m][-1] += ws.ssez[m].sum()
+                    self._weight_update(ops, st, ws, WT, WzT)
+                    for m, cs in st.c.items():
+                        for tr, c in zip(self._train.c[m], cs):
+                            tr[idx] = c
+                    self._train.z[idx] = st.z
+            self._check_weights_finite(snapshot)
+            self._record_epoch(sums, n)
+            if hasattr(bar, "set_postfix"):
+                bar.set_postfix(energy=f"{self.history_[-1]['energy']:.4g}")
+        return self
+
+    def _weight_update(self, ops, st, ws, WT, WzT):
+        dt = self._dtype.type
+        for m, Ws in self.weights.items():
+            lr = dt(self._weight_lr[m])
+            for i, W in enumerate(Ws):
+                ops.weight_step(W, lr, st.c[m][i], ws.dd[m][i], WT[m][i])
+            ops.weight_step(self.latent_weights[m], dt(self._weight_lr["latent"]), st.z,
+                            ws.ddz[m], WzT[m])
+
+    def _record_epoch(self, sums, n):
+        mse = {}
+        total = 0.0
+        for m, sizes in self.modalities.items():
+            widths = [self.input_dims_[m]] + list(sizes)
+            mse[m] = [float(s / (n * w)) for s, w in zip(sums[m], widths)]
+            total += float(sums[m].sum())
+        self.history_.append({"epoch": len(self.history_) + 1, "energy": total / n, "mse": mse})
+        log.debug("epoch %d: energy %.6g", len(self.history_), total / n)
+
+    def _snapshot(self):
+        return ({m: [W.copy() for W in Ws] for m, Ws in self.weights.items()},
+                {m: W.copy() for m, W in self.latent_weights.items()},
+                _State({m: [c.copy() for c in cs] for m, cs in self._train.c.items()},
+                       self._train.z.copy()),
+                copy.deepcopy(self._rng.bit_generator.state), len(self.history_))
+
+    def _restore(self, snapshot):
+        weights, latent_w, train, rng_state, n_hist = snapshot
+        for m in self.modalities:  # write back in place: keeps the transposed copies' owners
+            for W, W0 in zip(self.weights[m], weights[m]):
+                W[...] = W0
+            self.latent_weights[m][...] = latent_w[m]
+        self._train = train
+        self._rng.bit_generator.state = rng_state
+        del self.history_[n_hist:]
+
+    def _diverged(self, snapshot, m, where):
+        self._restore(snapshot)
+        epoch = len(self.history_) + 1
+        if where == "latent":
+            rates = (f"cause_lr['latent'] (now {self._cause_lr['latent']:g}), "
+                     f"weight_lr['latent'] (now {self._weight_lr['latent']:g}) or "
+                     f"cause_lr[{m!r}] (now {self._cause_lr[m]:g})")
+            what = f"the latent -> {m!r} prediction error"
+        else:
+            rates = (f"cause_lr[{m!r}] (now {self._cause_lr[m]:g}) or "
+                     f"weight_lr[{m!r}] (now {self._weight_lr[m]:g})")
+            what = f"the energy of modality {m!r} ({where})"
+        raise TrainingDivergedError(
+            f"training diverged in epoch {epoch}: {what} became non-finite; lower {rates}. "
+            f"The model was restored to its state before epoch {epoch}.")
+
+    def _check_finite(self, ws, snapshot):
+        for m in self.modalities:
+            for i, sse in enumerate(ws.sse[m]):
+                if not np.all(np.isfinite(sse)):
+                    self._diverged(snapshot, m, f"layer {i}")
+        for m in self.modalities:
+            if not np.all(np.isfinite(ws.ssez[m])):
+                self._diverged(snapshot, m, "latent")
+
+    def _check_weights_finite(self, snapshot):
+        for m in self.modalities:
+            for i, W in enumerate(self.weights[m]):
+                if not np.isfinite(W.sum(dtype=np.float64)):
+                    self._diverged(snapshot, m, f"weights of layer {i}")
+            if not np.isfinite(self.latent_weights[m].sum(dtype=np.float64)):
+                self._diverged(snapshot, m, "latent")
+
+    # ------------------------------------------------------------------ inference
+    def _criteria(self, tol):
+        """Per modality: criteria for each module layer then for latent -> top."""
+        if isinstance(tol, str):
+            if tol != "reference":
+                raise ValueError(f"tol must be 'reference', a number >= 0 or a dict, got {tol!r}")
+            out = {}
+            for m, sizes in self.modalities.items():
+                ref = REFERENCE_TOL.get(m)
+                if ref is not None and len(ref) == len(sizes) + 1:
+                    out[m] = np.array(ref, dtype=np.float64)
+                else:
+                    out[m] = np.full(len(sizes) + 1, DEFAULT_TOL)
+            return out
+        if isinstance(tol, Mapping):
+            out = {}
+            for m, sizes in self.modalities.items():
+                if m not in tol:
+                    raise ValueError(f"tol dict must give criteria for every modality "
+                                     f"{list(self.modalities)}; missing {m!r}")
+                v = np.asarray(tol[m], dtype=np.float64).reshape(-1)
+                if v.shape != (len(sizes) + 1,) or not np.all(np.isfinite(v)) or np.any(v < 0):
+                    raise ValueError(f"tol[{m!r}] must hold {len(sizes) + 1} finite numbers "
+                                     f">= 0 (module layers, then latent -> top), got {tol[m]!r}")
+                out[m] = v
+            extra = [k for k in tol if k not in self.modalities]
+            if extra:
+                raise ValueError(f"tol has unknown modality name(s) {extra}")
+            return out
+        t = check_positive_float(tol, "tol", allow_zero=True)
+        return {m: np.full(len(s) + 1, t) for m, s in self.modalities.items()}
+
+    def _prepare(self, data, name="data"):
+        self._checked_weights()
+        X = check_data(data, known=self.input_dims_, dtype=self._dtype, name=name)
+        n = n_samples(X)
+        present = list(X)
+        full = {}
+        for m in self.modalities:
+            if m in X:
+                full[m] = np.ascontiguousarray(X[m])
+            else:  # drop-out: zero input, no say in the latent gradient
+                full[m] = np.zeros((n, self.input_dims_[m]), self._dtype)
+        return full, present, n
+
+    def infer(self, data, max_iter=500, tol="reference", batch_size=256):
+        """Run test-time inference and return every layer's causes.
+
+        Weights are frozen; every sample's causes restart at ``cause_init`` and follow the same
+        synchronous updates as in training, all samples of a chunk at once, each stopping once
+        it meets the criteria. A missing modality gets zero input; its own layers still update
+        but its latent -> top error is left out of the latent gradient. See :meth:`transform`.
+
+        Returns
+        -------
+        dict
+            ``"latent"``: ``(n, latent)``; ``"causes"``: modality -> list of ``(n, n_l)``;
+            ``"n_iter"``: ``(n,)`` updates each sample made; ``"converged"``: ``(n,)`` bool.
+        """
+        max_iter = check_positive_int(max_iter, "max_iter")
+        batch_size = check_positive_int(batch_size, "batch_size")
+        crit = self._criteria(tol)
+        X, present, n = self._prepare(data)
+        ops = get_ops(self.backend)
+        out = self._new_state(n)
+        n_iter = np.zeros(n, np.int64)
+        conv = np.zeros(n, bool)
+        cache = {}
+        for c0 in range(0, n, batch_size):
+            sl = slice(c0, min(n, c0 + batch_size))
+            x = {m: a[sl] for m, a in X.items()}
+            self._infer_chunk(ops, x, present, max_iter, crit, sl, out, n_iter, conv, cache)
+        if not np.all(np.isfinite(out.z)):
+            raise ValueError("inference diverged (non-finite causes); lower cause_lr "
+                             f"(now {self._cause_lr})")
+        self.n_iter_ = n_iter
+        return {"latent": out.z, "causes": out.c, "n_iter": n_iter, "converged": conv}
+
+    def _infer_chunk(self, ops, x, present, max_iter, crit, sl, out, n_iter, conv, cache):
+        B = next(iter(x.values())).shape[0]
+        st = self._new_state(B)
+        active = np.arange(sl.start, sl.stop)
+        check = any(np.any(v > 0) for v in crit.values())
+        spaces = {}
+        for it in range(1, max_iter + 1):
+            b = active.shape[0]
+            ws = spaces.get(b) or spaces.setdefault(b, _Workspace(self, b))
+            small = b <= SMALL_BATCH
+            if small not in cache:
+                cache[small] = self._transposes(ops, b)
+            WT, WzT = cache[small]
+            with np.errstate(over="ignore", invalid="ignore"):
+                self._step(ops, st, x, ws, WT, WzT, present)
+            met = self._met(ws, crit, present) if check else None
+            if it == max_iter:
+                done = np.ones(b, bool)
+            elif met is None or not met.any():
+                continue
+            else:
+                done = met
+            rows = active[done]
+            out.z[rows] = st.z[done]
+            for m, cs in st.c.items():
+                for o, c in zip(out.c[m], cs):
+                    o[rows] = c[done]
+            n_iter[rows] = it
+            if met is not None:
+                conv[rows] = met[done]
+            keep = ~done
+            if not keep.any():
+                break
+            active = active[keep]
+            st = st.take(keep)
+            x = {m: a[keep] for m, a in x.items()}
+
+    def _met(self, ws, crit, present):
+        """Samples whose errors (before this step's update) all meet their criteria."""
+        ok = None
+        for m, sizes in self.modalities.items():
+            cm = crit[m]
+            if m in present:  # a missing modality's own layers are exempt (authors: -inf)
+                widths = [self.input_dims_[m]] + list(sizes[:-1])
+                for i, w in enumerate(widths):
+                    r = ws.sse[m][i] / w < cm[i]
+                    ok = r if ok is None else ok & r
+            r = ws.ssez[m] / sizes[-1] < cm[-1]
+            ok = r if ok is None else ok & r
+        return ok
+
+    def transform(self, data, max_iter=500, tol="reference", batch_size=256,
+                  return_info=False):
+        """Infer the joint latent representation of each sample.
+
+        Parameters
+        ----------
+        data : dict
+            Modality -> ``(n, d_m)``; any non-empty subset of the modalities (drop-out).
+        max_iter : int
+            Maximum number of cause updates per sample.
+        tol : "reference", float or dict
+            Early stopping on per-sample MEAN squared errors, checked on the errors computed at
+            each iteration (before that iteration's update, as the authors did). ``"reference"``:
+            the authors' per-layer criteria (visual 1e-3, 1e-3; tactile 1e-4, 2e-3; latent ->
+            visual 1e-3, latent -> tactile 3e-3; 1e-3 for layers they give none for). A float:
+            one criterion for every layer. ``0``: no early stopping (``max_iter`` updates).
+            A dict: modality -> criteria for its layers (input side first) then latent -> top.
+            A missing modality's own layers are exempt; its latent -> top error still counts.
+        batch_size : int
+            Samples inferred together (memory stays bounded for large ``n``).
+        return_info : bool
+            Also return ``{"n_iter", "converged"}`` per sample.
+
+        Returns
+        -------
+        Z : ndarray, ``(n, latent)``
+        info : dict, only with ``return_info``
+        """
+        res = self.infer(data, max_iter=max_iter, tol=tol, batch_size=batch_size)
+        if return_info:
+            return res["latent"], {"n_iter": res["n_iter"], "converged": res["converged"]}
+        return res["latent"]
+
+    def decode(self, Z, linear=False):
+        """Predict every modality's input from latent causes ``Z`` ``(n, latent)``.
+
+        ``linear=False``: the network's generative path ``f(...f(f(Z Wz) W_{L-1})... W_0)``;
+        ``linear=True``: the authors' linear chain ``Z Wz W_{L-1} ... W_0`` (no activation).
+        """
+        self._checked_weights()
+        Z = check_array(Z, "Z", ndim=2, n_features=self.latent, dtype=self._dtype)
+        slope = self._slope
+        out = {}
+        for m in self.modalities:
+            h = Z @ self.latent_weights[m]
+            if not linear:
+                h = np.where(h > 0, h, slope * h)
+            for W in reversed(self.weights[m]):
+                h = h @ W
+                if not linear:
+                    h = np.where(h > 0, h, slope * h)
+            out[m] = h.astype(self._dtype, copy=False)
+        return out
+
+    def reconstruct(self, data, linear=False, max_iter=500, tol="reference", batch_size=256):
+        """Rebuild EVERY modality from the latent inferred from ``data`` (any subset).
+
+        Parameters
+        ----------
+        data : dict
+            The available modalities (drop-out: leave the others out).
+        linear : bool
+            ``False`` (default): the network's own generative path through the activations;
+            ``True``: the authors' linear chain ``z Wz_m W_{m,L-1} ... W_{m,0}``.
+        max_iter, tol, batch_size
+            As for :meth:`transform`.
+
+        Returns
+        -------
+        dict
+            Modality -> ``(n, d_m)`` reconstruction, for every modality of the model.
+        """
+        Z = self.transform(data, max_iter=max_iter, tol=tol, batch_size=batch_size)
+        return self.decode(Z, linear=linear)
+
+    def energy(self, data, causes=None):
+        """Total energy (sum of squared errors) of ``data`` under given or cause_init causes.
+
+        ``causes`` is a dict like :meth:`infer` returns (``"causes"``, ``"latent"``). Mainly
+        for checks: the cause gradients of :meth:`fit` are the derivatives of this energy.
+        """
+        X, present, n = self._prepare(data)
+        if causes is None:
+            st = self._new_state(n)
+        else:
+            st = _State({m: [np.asarray(c, self._dtype) for c in causes["causes"][m]]
+                         for m in self.modalities}, np.asarray(causes["latent"], self._dtype))
+        ops = get_ops("numpy")
+        ws = _Workspace(self, n)
+        self._errors(ops, st, X, ws, *self._transposes(ops, n), False)
+        total = 0.0
+        for m in self.modalities:
+            total += sum(float(s.sum()) for s in ws.sse[m]) + float(ws.ssez[m].sum())
+        return total
+
+    # ------------------------------------------------------------------ files
+    def save(self, path, include_training_state=True):
+        """Write the model to an ``.npz`` file (atomic, no pickle); see ``docs/pcn.md``."""
+        from multipred.pcn.io import save_model
+        return save_model(self, path, include_training_state=include_training_state)
+
+    @classmethod
+    def load(cls, path):
+        """Read a model written by :meth:`save`; every field is checked."""
+        from multipred.pcn.io import load_model
+        return load_model(path)
+
+
+def _glorot(rng, fan_in, fan_out):
+    r = np.sqrt(6.0 / (fan_in + fan_out))
+    return rng.uniform(-r, r, size=(fan_in, fan_out))
+
+
+def _check_modalities(modalities) -> dict:
+    if not isinstance(modalities, Mapping) or not modalities:
+        raise ValueError("modalities must be a non-empty dict: modality name -> list of layer "
+                         f"sizes (input side first), got {modalities!r}")
+    out = {}
+    for m, sizes in modalities.items():
+        if not isinstance(m, str) or not m:
+            raise ValueError(f"modality names must be non-empty strings, got {m!r}")
+        if m == "latent":
+            raise ValueError("'latent' is reserved (it names the shared layer's rates); "
+                             "choose another modality name")
+        if isinstance(sizes, (str, bytes)) or not hasattr(sizes, "__len__") or len(sizes) == 0:
+            raise ValueError(f"modalities[{m!r}] must be a non-empty list of layer sizes, "
+                             f"got {sizes!r}")
+        out[m] = [check_positive_int(s, f"modalities[{m!r}][{i}]") for i, s in enumerate(sizes)]
+    return out
+
+
+def _resolve_rates(value, modalities, paper, default, name) -> dict:
+    keys = list(modalities) + ["latent"]
+    if value is None:
+        return {k: float(paper.get(k, default)) for k in keys}
+    if isinstance(value, Mapping):
+        unknown = [k for k in value if k not in keys]
+        missing = [k for k in keys if k not in value]
+        if unknown or missing:
+            raise ValueError(f"{name} must give a rate for each of {keys}; "
+                             f"unknown {unknown}, missing {missing}")
+        return {k: check_positive_float(value[k], f"{name}[{k!r}]") for k in keys}
+    v = check_positive_float(value, name)
+    return {k: v for k in keys}
