@@ -1,0 +1,308 @@
+"""MultiPredNet against an independent float64 implementation written from REFERENCE.md s.1.
+
+The oracle below shares no code with the package: it is the procedure of the authors written
+out as plainly as possible (one equation per line, loops over samples, layers and steps).
+"""
+
+import numpy as np
+import pytest
+
+from multipred import MultiPredNet
+from multipred.pcn.model import _State, _Workspace
+from multipred.pcn._ops import get_ops
+
+LEAK = 0.2
+
+
+def f(a, leak=LEAK):
+    return np.where(a > 0, a, leak * a)
+
+
+def fprime(a, leak=LEAK):
+    return np.where(a > 0, 1.0, leak)
+
+
+def oracle_cause_gradients(x, c, z, W, Wz, present, leak=LEAK):
+    """g_l = -2((t - f(cW)) f'(cW)) W.T + 2(c - p_above); g_z = sum over present modalities."""
+    g = {}
+    for m in W:
+        g[m] = []
+        L = len(W[m])
+        for l in range(L):
+            t = x[m] if l == 0 else c[m][l - 1]
+            a = c[m][l] @ W[m][l]
+            bottom_up = -2.0 * ((t - f(a, leak)) * fprime(a, leak)) @ W[m][l].T
+            if l + 1 < L:
+                p_above = f(c[m][l + 1] @ W[m][l + 1], leak)
+            else:
+                p_above = f(z @ Wz[m], leak)
+            g[m].append(bottom_up + 2.0 * (c[m][l] - p_above))
+    gz = np.zeros_like(z)
+    for m in present:
+        a = z @ Wz[m]
+        gz += -2.0 * ((c[m][-1] - f(a, leak)) * fprime(a, leak)) @ Wz[m].T
+    return g, gz
+
+
+def oracle_fit(X, W, Wz, lr_c, lr_w, epochs, batch, steps, orders, init=0.1, leak=LEAK):
+    """The authors' training loop; returns weights, latent weights and training causes."""
+    W = {m: [w.copy() for w in ws] for m, ws in W.items()}
+    Wz = {m: w.copy() for m, w in Wz.items()}
+    n = next(iter(X.values())).shape[0]
+    C = {m: [np.full((n, w.shape[0]), init) for w in ws] for m, ws in W.items()}
+    Z = np.full((n, next(iter(Wz.values())).shape[0]), init)
+    for epoch in range(epochs):
+        order = orders[epoch]
+        for start in range(0, n, batch):
+            idx = order[start:start + batch]
+            x = {m: X[m][idx] for m in X}
+            c = {m: [C[m][l][idx].copy() for l in range(len(W[m]))] for m in W}
+            z = Z[idx].copy()
+            for _ in range(steps):
+                g, gz = oracle_cause_gradients(x, c, z, W, Wz, list(W), leak)
+                for m in W:  # every layer moves at once, after all gradients
+                    for l in range(len(W[m])):
+                        c[m][l] = c[m][l] - lr_c[m] * g[m][l]
+                z = z - lr_c["latent"] * gz
+            new_W = {}
+            for m in W:
+                new_W[m] = []
+                for l in range(len(W[m])):
+                    t = x[m] if l == 0 else c[m][l - 1]
+                    a = c[m][l] @ W[m][l]
+                    G = -2.0 * c[m][l].T @ ((t - f(a, leak)) * fprime(a, leak))
+                    new_W[m].append(W[m][l] - lr_w[m] * G)
+                a = z @ Wz[m]
+                Gz = -2.0 * z.T @ ((c[m][-1] - f(a, leak)) * fprime(a, leak))
+                Wz[m] = Wz[m] - lr_w["latent"] * Gz
+            W = new_W
+            for m in W:
+                for l in range(len(W[m])):
+                    C[m][l][idx] = c[m][l]
+            Z[idx] = z
+    return W, Wz, C, Z
+
+
+def oracle_infer(X, W, Wz, lr_c, crit, max_iter, present, init=0.1, leak=LEAK):
+    """Sample by sample, as the authors' script: errors checked before each update."""
+    n = next(iter(X.values())).shape[0]
+    Zs, iters = [], []
+    for j in range(n):
+        x = {m: (X[m][j:j + 1] if m in present else np.zeros((1, W[m][0].shape[1])))
+             for m in W}
+        c = {m: [np.full((1, w.shape[0]), init) for w in W[m]] for m in W}
+        z = np.full((1, next(iter(Wz.values())).shape[0]), init)
+        it = 1
+        while True:
+            mse = []  # the authors' order: module layers of every modality, then latent
+            for m in W:
+                for l in range(len(W[m])):
+                    t = x[m] if l == 0 else c[m][l - 1]
+                    e = np.mean((t - f(c[m][l] @ W[m][l], leak)) ** 2)
+                    mse.append(e if m in present else -np.inf)
+            for m in W:
+                mse.append(np.mean((c[m][-1] - f(z @ Wz[m], leak)) ** 2))
+            g, gz = oracle_cause_gradients(x, c, z, W, Wz, present, leak)
+            for m in W:
+                for l in range(len(W[m])):
+                    c[m][l] = c[m][l] - lr_c[m] * g[m][l]
+            z = z - lr_c["latent"] * gz
+            if np.all(np.array(mse) < crit) or it >= max_iter:
+                break
+            it += 1
+        Zs.append(z[0])
+        iters.append(it)
+    return np.array(Zs), np.array(iters)
+
+
+def small_problem(seed=0, n=23):
+    rng = np.random.default_rng(seed)
+    X = {"visual": rng.uniform(0, 1, (n, 12)), "tactile": rng.uniform(0, 1, (n, 7))}
+    mods = {"visual": [9, 5], "tactile": [6, 4]}
+    return X, mods
+
+
+RATES_C = {"visual": 0.01, "tactile": 0.03, "latent": 0.02}
+RATES_W = {"visual": 0.004, "tactile": 0.01, "latent": 0.005}
+
+
+def rel(a, b):
+    return np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300)
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+@pytest.mark.parametrize("shuffle", [False, True])
+def test_training_matches_oracle_float64(backend, shuffle):
+    X, mods = small_problem()
+    net = MultiPredNet(mods, latent=3, cause_lr=RATES_C, weight_lr=RATES_W, dtype="float64",
+                       seed=5, backend=backend)
+    net.initialize({"visual": 12, "tactile": 7})
+    W0 = {m: [w.copy() for w in ws] for m, ws in net.weights.items()}
+    Wz0 = {m: w.copy() for m, w in net.latent_weights.items()}
+    epochs, n = 3, 23
+    if shuffle:  # the model draws one permutation per epoch from its generator
+        rng = np.random.default_rng()
+        rng.bit_generator.state = net._rng.bit_generator.state
+        orders = [rng.permutation(n) for _ in range(epochs)]
+    else:
+        orders = [np.arange(n)] * epochs
+    net.fit(X, epochs=epochs, batch_size=5, inference_steps=4, shuffle=shuffle, progress=False)
+    W, Wz, C, Z = oracle_fit(X, W0, Wz0, RATES_C, RATES_W, epochs, 5, 4, orders)
+    for m in mods:
+        for l in range(2):
+            assert rel(net.weights[m][l], W[m][l]) < 1e-9
+            assert rel(net._train.c[m][l], C[m][l]) < 1e-9
+        assert rel(net.latent_weights[m], Wz[m]) < 1e-9
+    assert rel(net._train.z, Z) < 1e-9
+    # the weights really moved (the comparison is not trivially between initial values)
+    assert rel(net.weights["visual"][0], W0["visual"][0]) > 1e-3
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+@pytest.mark.parametrize("present", [("visual", "tactile"), ("visual",), ("tactile",)])
+def test_inference_matches_oracle_with_reference_criteria(backend, present):
+    X, mods = small_problem(1, n=9)
+    net = MultiPredNet(mods, latent=3, cause_lr=RATES_C, weight_lr=RATES_W, dtype="float64",
+                       seed=2, backend=backend)
+    net.fit(X, epochs=4, batch_size=3, inference_steps=5, progress=False)
+    # order: visual l0, l1, tactile l0, l1, latent->visual, latent->tactile (met mid-way)
+    crit = [0.4, 0.12, 0.2, 0.08, 0.08, 0.08]
+    tol = {"visual": crit[0:2] + [crit[4]], "tactile": crit[2:4] + [crit[5]]}
+    data = {m: X[m] for m in present}
+    Z, info = net.transform(data, max_iter=60, tol=tol, return_info=True, batch_size=4)
+    Zo, it = oracle_infer(X, net.weights, net.latent_weights, RATES_C, crit, 60, present)
+    assert np.array_equal(info["n_iter"], it)
+    assert rel(Z, Zo) < 1e-9
+    # the criteria were really exercised: samples stop at different iterations, early
+    assert it.min() < 60 and len(set(it.tolist())) > 1
+
+
+def test_tol_semantics():
+    X, mods = small_problem(2, n=6)
+    net = MultiPredNet(mods, latent=3, cause_lr=RATES_C, weight_lr=RATES_W, dtype="float64")
+    net.fit(X, epochs=2, batch_size=3, inference_steps=3, progress=False)
+    # tol=0 never stops early
+    _, info = net.transform(X, max_iter=17, tol=0, return_info=True)
+    assert np.all(info["n_iter"] == 17) and not info["converged"].any()
+    # a huge criterion is met by the very first errors: one update, then stop (authors' loop)
+    Z1, info = net.transform(X, max_iter=17, tol=1e9, return_info=True)
+    assert np.all(info["n_iter"] == 1) and info["converged"].all()
+    Zstep = net.transform(X, max_iter=1, tol=0)
+    assert rel(Z1, Zstep) < 1e-12
+    # one float criterion applies to every layer, matching the oracle
+    Z, info = net.transform(X, max_iter=80, tol=0.2, return_info=True)
+    Zo, it = oracle_infer(X, net.weights, net.latent_weights, RATES_C, [0.2] * 6, 80,
+                          ("visual", "tactile"))
+    assert np.array_equal(info["n_iter"], it) and rel(Z, Zo) < 1e-9
+    assert 1 < it.min() and it.max() < 80
+    # "reference" is the authors' table (visual 1e-3 1e-3, tactile 1e-4 2e-3, latent 1e-3 3e-3)
+    _, info = net.transform(X, max_iter=40, tol="reference", return_info=True)
+    Zo, it = oracle_infer(X, net.weights, net.latent_weights, RATES_C,
+                          [1e-3, 1e-3, 1e-4, 2e-3, 1e-3, 3e-3], 40, ("visual", "tactile"))
+    assert np.array_equal(info["n_iter"], it)
+    assert np.array_equal(net.n_iter_, it)
+
+
+def test_batched_inference_equals_sample_by_sample():
+    X, mods = small_problem(3, n=11)
+    net = MultiPredNet(mods, latent=3, cause_lr=RATES_C, weight_lr=RATES_W, dtype="float64")
+    net.fit(X, epochs=2, batch_size=4, inference_steps=3, progress=False)
+    Zb = net.transform(X, max_iter=50, tol=0.02)
+    Zs = np.vstack([net.transform({m: a[i:i + 1] for m, a in X.items()}, max_iter=50, tol=0.02)
+                    for i in range(11)])
+    assert rel(Zb, Zs) < 1e-12
+
+
+def _random_state(net, B, rng):
+    c = {m: [rng.uniform(-0.5, 1.0, (B, s)) for s in sizes] for m, sizes in net.modalities.items()}
+    return _State(c, rng.uniform(-0.5, 1.0, (B, net.latent)))
+
+
+@pytest.mark.parametrize("activation", ["leaky_relu", "relu"])
+def test_cause_gradients_match_finite_differences(activation):
+    X, mods = small_problem(4, n=3)
+    net = MultiPredNet(mods, latent=3, cause_lr=1.0, dtype="float64", activation=activation)
+    net.initialize({"visual": 12, "tactile": 7})
+    rng = np.random.default_rng(0)
+    st = _random_state(net, 3, rng)
+    before = _State({m: [c.copy() for c in cs] for m, cs in st.c.items()}, st.z.copy())
+    ops = get_ops("numba")
+    ws = _Workspace(net, 3)
+    WT, WzT = net._transposes(ops, 3)
+    net._step(ops, st, X, ws, WT, WzT, list(mods))  # lr = 1: c_new = c - g
+
+    def energy(s):
+        return net.energy(X, {"causes": s.c, "latent": s.z})
+
+    eps = 1e-6
+    checked = 0
+    for m in mods:
+        for l in range(2):
+            g = before.c[m][l] - st.c[m][l]
+            for (b, k) in [(0, 0), (1, 2), (2, 1)]:
+                plus = _State({q: [c.copy() for c in cs] for q, cs in before.c.items()},
+                              before.z.copy())
+                minus = _State({q: [c.copy() for c in cs] for q, cs in before.c.items()},
+                               before.z.copy())
+                plus.c[m][l][b, k] += eps
+                minus.c[m][l][b, k] -= eps
+                fd = (energy(plus) - energy(minus)) / (2 * eps)
+                assert abs(fd - g[b, k]) < 1e-5 * max(1.0, abs(fd))
+                checked += 1
+    gz = before.z - st.z
+    for (b, k) in [(0, 0), (2, 2)]:
+        plus = _State(before.c, before.z.copy())
+        minus = _State(before.c, before.z.copy())
+        plus.z[b, k] += eps
+        minus.z[b, k] -= eps
+        fd = (energy(plus) - energy(minus)) / (2 * eps)
+        assert abs(fd - gz[b, k]) < 1e-5 * max(1.0, abs(fd))
+        checked += 1
+    assert checked == 14
+
+
+def test_weight_gradients_match_finite_differences():
+    X, mods = small_problem(5, n=4)
+    net = MultiPredNet(mods, latent=3, weight_lr=1.0, dtype="float64")
+    net.initialize({"visual": 12, "tactile": 7})
+    rng = np.random.default_rng(1)
+    st = _random_state(net, 4, rng)
+    causes = {"causes": st.c, "latent": st.z}
+    ops = get_ops("numpy")
+    ws = _Workspace(net, 4)
+    W_before = {m: [w.copy() for w in ws_] for m, ws_ in net.weights.items()}
+    Wz_before = {m: w.copy() for m, w in net.latent_weights.items()}
+    net._errors(ops, st, X, ws, *net._transposes(ops, 4), False)
+    net._weight_update(ops, st, ws, *net._transposes(ops, 4))  # lr = 1: W_new = W - G
+    G = {m: [W_before[m][l] - net.weights[m][l] for l in range(2)] for m in mods}
+    Gz = {m: Wz_before[m] - net.latent_weights[m] for m in mods}
+    eps = 1e-6
+
+    def energy_with(m, l, idx, delta):
+        for q in mods:
+            for i in range(2):
+                net.weights[q][i] = W_before[q][i].copy()
+            net.latent_weights[q] = Wz_before[q].copy()
+        target = net.weights[m][l] if l is not None else net.latent_weights[m]
+        target[idx] += delta
+        return net.energy(X, causes)
+
+    for m in mods:
+        for l in (0, 1, None):
+            for idx in [(0, 0), (2, 3)]:
+                fd = (energy_with(m, l, idx, eps) - energy_with(m, l, idx, -eps)) / (2 * eps)
+                an = (G[m][l] if l is not None else Gz[m])[idx]
+                assert abs(fd - an) < 1e-5 * max(1.0, abs(fd))
+
+
+def test_glorot_initialisation():
+    net = MultiPredNet({"visual": [300, 40]}, latent=20, seed=3, dtype="float64")
+    net.initialize({"visual": 500})
+    W = net.weights["visual"][0]
+    r = np.sqrt(6 / (300 + 500))
+    assert W.shape == (300, 500) and np.abs(W).max() <= r and np.abs(W).max() > 0.99 * r
+    assert abs(W.std() - r / np.sqrt(3)) < 0.02 * r
+    assert net.latent_weights["visual"].shape == (20, 40)
+    other = MultiPredNet({"visual": [300, 40]}, latent=20, seed=3, dtype="float32")
+    other.initialize({"visual": 500})
+    assert np.allclose(other.weights["visual"][0], W, atol=1e-7)
