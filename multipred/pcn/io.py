@@ -53,9 +53,10 @@ def load_model(path):
         rng_state = header["rng_state"]
     except (KeyError, TypeError, ValueError) as exc:
         raise FileFormatError(f"{path}: header is incomplete or malformed ({exc!r})") from exc
-    try:
+    try:  # the JSON header is written with sorted keys: restore the modality order
+        config["modalities"] = {m: config["modalities"][m] for m in names}
         net = MultiPredNet(**config)
-    except (TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError) as exc:
         raise FileFormatError(f"{path}: stored configuration is invalid: {exc}") from exc
     if names != list(net.modalities) or sorted(dims) != sorted(names):
         raise FileFormatError(f"{path}: modality lists disagree: order {names}, "

@@ -1,0 +1,174 @@
+"""Save/load round trips, damaged files, and every bad input MultiPredNet must refuse."""
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+
+from multipred import MultiPredNet
+from multipred._io import FileFormatError
+from multipred.data import make_synthetic
+from multipred.pcn import TrainingDivergedError
+
+MODS = {"visual": [10, 5], "tactile": [6, 3]}
+
+
+@pytest.fixture(scope="module")
+def data():
+    return make_synthetic(24, dims={"visual": 20, "tactile": 8}, seed=2)[0]
+
+
+@pytest.fixture
+def net(data):
+    return MultiPredNet(MODS, latent=4, cause_lr=0.01, weight_lr=0.002, seed=3).fit(
+        data, epochs=2, batch_size=5, progress=False)
+
+
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_round_trip_identical(tmp_path, data, dtype):
+    net = MultiPredNet(MODS, latent=4, cause_lr=0.01, weight_lr=0.002, seed=3, dtype=dtype)
+    net.fit(data, epochs=2, batch_size=5, progress=False)
+    path = net.save(tmp_path / "model.npz")
+    back = MultiPredNet.load(path)
+    assert back.get_params() == net.get_params()
+    assert back.input_dims_ == net.input_dims_ and back.history_ == net.history_
+    assert np.array_equal(back.transform(data, max_iter=30), net.transform(data, max_iter=30))
+    for m in MODS:
+        assert back.weights[m][0].dtype == np.dtype(dtype)
+    # continuing training from the file is identical to continuing in memory
+    net.fit(data, epochs=1, batch_size=5, progress=False)
+    back.fit(data, epochs=1, batch_size=5, progress=False)
+    assert np.array_equal(back.latent_weights["visual"], net.latent_weights["visual"])
+    lean = MultiPredNet.load(net.save(tmp_path / "lean", include_training_state=False))
+    assert lean._train is None and (tmp_path / "lean.npz").exists()
+
+
+def _rewrite(src, dst, edit):
+    with np.load(src, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    header = json.loads(str(arrays.pop("__header__")[()]))
+    edit(header, arrays)
+    arrays["__header__"] = np.array(json.dumps(header))
+    np.savez(dst, **arrays)
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda h, a: h.update(format_version=2), "format_version"),
+    (lambda h, a: h.update(format="multipred.Other"), "expected"),
+    (lambda h, a: a.update(W_0_0=a["W_0_0"][:, :-1]), "shape"),
+    (lambda h, a: a.update(W_0_1=a["W_0_1"].astype(np.float64)), "dtype"),
+    (lambda h, a: a.pop("Wz_1"), "missing"),
+    (lambda h, a: a.update(extra=np.zeros(2)), "unexpected"),
+    (lambda h, a: a.update(Wz_0=np.full_like(a["Wz_0"], np.nan)), "NaN"),
+    (lambda h, a: h["config"].update(latent=-1), "configuration"),
+    (lambda h, a: h.pop("input_dims"), "header"),
+])
+def test_damaged_files_are_refused(tmp_path, net, edit, match):
+    src = net.save(tmp_path / "ok.npz")
+    bad = tmp_path / "bad.npz"
+    _rewrite(src, bad, edit)
+    with pytest.raises(FileFormatError, match=match):
+        MultiPredNet.load(bad)
+
+
+def test_truncated_and_missing_files(tmp_path, net):
+    src = net.save(tmp_path / "ok.npz")
+    raw = src.read_bytes()
+    (tmp_path / "cut.npz").write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(FileFormatError, match="truncated"):
+        MultiPredNet.load(tmp_path / "cut.npz")
+    with pytest.raises(FileNotFoundError):
+        MultiPredNet.load(tmp_path / "nope.npz")
+    assert zipfile.is_zipfile(src)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(modalities={}), "modalities"),
+    (dict(modalities={"visual": []}), "non-empty list"),
+    (dict(modalities={"visual": [10, 0]}), r"modalities\['visual'\]\[1\]"),
+    (dict(modalities={"latent": [3]}), "reserved"),
+    (dict(latent=0), "latent"),
+    (dict(cause_lr=-1.0), "cause_lr"),
+    (dict(weight_lr=0), "weight_lr"),
+    (dict(cause_lr={"visual": 1e-3}), "missing"),
+    (dict(weight_lr={"visual": 1e-3, "tactile": 1e-3, "latent": 1e-3, "x": 1}), "unknown"),
+    (dict(cause_lr={"visual": 1e-3, "tactile": float("nan"), "latent": 1e-3}), "tactile"),
+    (dict(activation="tanh"), "activation"),
+    (dict(leak=1.5), "leak"),
+    (dict(dtype="int32"), "dtype"),
+    (dict(cause_init=float("inf")), "cause_init"),
+    (dict(backend="gpu"), "backend"),
+    (dict(seed=-3), "seed"),
+])
+def test_bad_configuration_refused(kwargs, match):
+    full = dict(modalities=MODS, latent=4)
+    full.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        MultiPredNet(**full)
+
+
+def test_bad_data_refused(net, data):
+    fresh = MultiPredNet(MODS, latent=4)
+    with pytest.raises(ValueError, match="not fitted"):
+        fresh.transform(data)
+    with pytest.raises(ValueError, match="not fitted"):
+        fresh.reconstruct(data)
+    cases = [
+        ({"visual": data["visual"], "smell": data["tactile"]}, "unknown"),
+        ({"visual": data["visual"][:, :5], "tactile": data["tactile"]}, "20 features"),
+        ({"visual": data["visual"][0], "tactile": data["tactile"]}, "2-D"),
+        ({"visual": data["visual"][:0], "tactile": data["tactile"][:0]}, "at least 1"),
+        ({"visual": data["visual"][:5], "tactile": data["tactile"]}, "different numbers"),
+        ({"visual": np.where(data["visual"] > 0.9, np.nan, data["visual"]),
+          "tactile": data["tactile"]}, "NaN"),
+        ({"visual": np.full_like(data["visual"], np.inf), "tactile": data["tactile"]}, "NaN"),
+        ({}, "empty"),
+    ]
+    for bad, match in cases:
+        with pytest.raises(ValueError, match=match):
+            net.transform(bad)
+    with pytest.raises(ValueError, match="missing"):
+        net.fit({"visual": data["visual"]}, epochs=1, progress=False)
+    for kw, match in [(dict(epochs=0), "epochs"), (dict(batch_size=-1), "batch_size"),
+                      (dict(inference_steps=1.5), "inference_steps")]:
+        with pytest.raises(ValueError, match=match):
+            net.fit(data, progress=False, **kw)
+    for kw, match in [(dict(max_iter=0), "max_iter"), (dict(tol=-1.0), "tol"),
+                      (dict(tol="fast"), "tol"), (dict(batch_size=0), "batch_size"),
+                      (dict(tol={"visual": [1, 1, 1]}), "missing")]:
+        with pytest.raises(ValueError, match=match):
+            net.transform(data, **kw)
+    with pytest.raises(ValueError, match="exactly the modalities"):
+        MultiPredNet(MODS, latent=4).initialize({"visual": 3})
+    with pytest.raises(ValueError, match="input_dims"):
+        MultiPredNet(MODS, latent=4).initialize({"visual": 3, "tactile": 0})
+
+
+def test_replaced_weights_are_used_and_checked(net, data):
+    W = net.weights["tactile"][0].copy()
+    net.weights["tactile"][0] = W * 0  # replace (same shape) before transform
+    R = net.reconstruct({"visual": data["visual"]}, max_iter=5)
+    assert np.allclose(R["tactile"], 0)
+    net.weights["tactile"][0] = W[:, :-1]
+    with pytest.raises(ValueError, match=r"weights\['tactile'\]\[0\] must have shape"):
+        net.transform(data)
+    net.weights["tactile"][0] = np.full_like(W, np.nan)
+    with pytest.raises(ValueError, match="NaN"):
+        net.transform(data)
+
+
+def test_divergence_names_the_rate_and_restores_the_model(data):
+    net = MultiPredNet(MODS, latent=4, cause_lr=0.01, weight_lr=0.002, seed=3)
+    net.fit(data, epochs=1, batch_size=5, progress=False)
+    before = [w.copy() for w in net.weights["visual"]]
+    train_z = net._train.z.copy()
+    net._weight_lr["visual"] = 1e4  # far too large: the visual energy blows up
+    with pytest.raises(TrainingDivergedError, match=r"weight_lr\['visual'\]") as info:
+        net.fit(data, epochs=3, batch_size=5, progress=False)
+    assert "restored" in str(info.value) and isinstance(info.value, ValueError)
+    assert all(np.array_equal(a, b) for a, b in zip(before, net.weights["visual"]))
+    assert np.array_equal(train_z, net._train.z) and len(net.history_) == 1
+    net._weight_lr["visual"] = 0.002  # the restored model trains on normally
+    net.fit(data, epochs=1, batch_size=5, progress=False)
+    assert len(net.history_) == 2

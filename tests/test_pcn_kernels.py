@@ -1,0 +1,98 @@
+"""Every Numba kernel against its plain-NumPy twin (also run under NUMBA_DISABLE_JIT=1)."""
+
+import numpy as np
+import pytest
+
+from multipred.pcn import _kernels, _numpy_ops
+
+SHAPES = [(1, 1, 1), (1, 7, 3), (3, 5, 4), (5, 9, 2), (7, 33, 9), (10, 2100, 6), (12, 40, 31)]
+
+
+def tol(dtype):
+    return 2e-5 if dtype == np.float32 else 1e-12
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("shape", SHAPES)
+@pytest.mark.parametrize("accumulate", [False, True])
+def test_rowdot(dtype, shape, accumulate):
+    B, J, K = shape
+    rng = np.random.default_rng(B * 100 + J + K)
+    A = rng.standard_normal((B, J)).astype(dtype)
+    M = rng.standard_normal((K, J)).astype(dtype)
+    start = rng.standard_normal((B, K)).astype(dtype)
+    o1, o2 = start.copy(), start.copy()
+    _kernels.rowdot(A, M, o1, accumulate)
+    _numpy_ops.rowdot(A, M, o2, accumulate)
+    assert o1.dtype == dtype
+    scale = np.abs(A).sum(axis=1)[:, None] * np.abs(M).max() + np.abs(start)
+    assert np.all(np.abs(o1 - o2) <= tol(dtype) * scale)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("leak", [0.2, 0.0])
+def test_act_error(dtype, leak):
+    rng = np.random.default_rng(1)
+    a = rng.standard_normal((6, 17)).astype(dtype)
+    a[0, :3] = 0.0  # the kink: f'(0) is the leak, as in TensorFlow's leaky_relu
+    t = rng.uniform(0, 1, (6, 17)).astype(dtype)
+    outs = []
+    for fn in (_kernels.act_error, _numpy_ops.act_error):
+        e, dd, sse = np.empty_like(a), np.empty_like(a), np.empty(6)
+        fn(a, t, dtype(leak), e, dd, sse)
+        outs.append((e, dd, sse))
+    for x, y in zip(*outs):
+        assert np.allclose(x, y, rtol=tol(dtype), atol=tol(dtype))
+    e, dd, sse = outs[1]
+    p = np.where(a > 0, a, leak * a)
+    assert np.allclose(e, t - p, atol=tol(dtype))
+    assert np.allclose(dd[0, :3], leak * e[0, :3], atol=tol(dtype))
+    assert np.allclose(sse, ((t - p) ** 2).sum(axis=1), rtol=1e-5)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_cause_and_latent_updates(dtype):
+    rng = np.random.default_rng(2)
+    c = rng.standard_normal((4, 9)).astype(dtype)
+    back = rng.standard_normal((4, 9)).astype(dtype)
+    above = rng.standard_normal((4, 9)).astype(dtype)
+    c1, c2 = c.copy(), c.copy()
+    _kernels.update_causes(c1, dtype(0.03), back, above)
+    _numpy_ops.update_causes(c2, dtype(0.03), back, above)
+    assert np.allclose(c1, c2, rtol=tol(dtype), atol=tol(dtype))
+    assert np.allclose(c2, c - 0.03 * (-2 * back + 2 * above), atol=1e-6)
+    z1, z2 = c.copy(), c.copy()
+    _kernels.update_latent(z1, dtype(0.05), back)
+    _numpy_ops.update_latent(z2, dtype(0.05), back)
+    assert np.allclose(z1, z2, rtol=tol(dtype), atol=tol(dtype))
+    assert np.allclose(z2, c + 0.1 * back, atol=1e-6)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_weight_step_blas_matches_twin(dtype):
+    from multipred.pcn._ops import NumbaOps, NumpyOps
+    rng = np.random.default_rng(3)
+    W = rng.standard_normal((6, 11)).astype(dtype)
+    c = rng.standard_normal((4, 6)).astype(dtype)
+    dd = rng.standard_normal((4, 11)).astype(dtype)
+    W1, W2 = W.copy(), W.copy()
+    WT = np.ascontiguousarray(W.T)
+    NumbaOps.weight_step(W1, dtype(0.01), c, dd, WT)
+    NumpyOps.weight_step(W2, dtype(0.01), c, dd)
+    assert np.allclose(W1, W2, rtol=tol(dtype), atol=tol(dtype))
+    assert np.allclose(WT, W1.T, rtol=tol(dtype), atol=tol(dtype))
+    assert np.allclose(W2, W + 0.02 * c.T @ dd, atol=1e-5)
+
+
+def test_models_on_both_backends_agree_in_float32():
+    from multipred import MultiPredNet
+    from multipred.data import make_synthetic
+    data, _ = make_synthetic(40, dims={"visual": 30, "tactile": 10}, seed=1)
+    Z = []
+    for backend in ("numba", "numpy"):
+        net = MultiPredNet({"visual": [12, 6], "tactile": [8, 4]}, latent=5, cause_lr=0.01,
+                           weight_lr=0.002, backend=backend, seed=4)
+        net.fit(data, epochs=3, progress=False)
+        Z.append(net.transform(data, max_iter=50, tol=0, batch_size=7))
+        assert Z[-1].dtype == np.float32
+    assert np.allclose(Z[0], Z[1], rtol=1e-3, atol=1e-4)
