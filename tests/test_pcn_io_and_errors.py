@@ -84,25 +84,25 @@ def test_truncated_and_missing_files(tmp_path, net):
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    (dict(modalities={}), "modalities"),
-    (dict(modalities={"visual": []}), "non-empty list"),
-    (dict(modalities={"visual": [10, 0]}), r"modalities\['visual'\]\[1\]"),
-    (dict(modalities={"latent": [3]}), "reserved"),
-    (dict(latent=0), "latent"),
-    (dict(cause_lr=-1.0), "cause_lr"),
-    (dict(weight_lr=0), "weight_lr"),
-    (dict(cause_lr={"visual": 1e-3}), "missing"),
-    (dict(weight_lr={"visual": 1e-3, "tactile": 1e-3, "latent": 1e-3, "x": 1}), "unknown"),
-    (dict(cause_lr={"visual": 1e-3, "tactile": float("nan"), "latent": 1e-3}), "tactile"),
-    (dict(activation="tanh"), "activation"),
-    (dict(leak=1.5), "leak"),
-    (dict(dtype="int32"), "dtype"),
-    (dict(cause_init=float("inf")), "cause_init"),
-    (dict(backend="gpu"), "backend"),
-    (dict(seed=-3), "seed"),
+    ({"modalities": {}}, "modalities"),
+    ({"modalities": {"visual": []}}, "non-empty list"),
+    ({"modalities": {"visual": [10, 0]}}, r"modalities\['visual'\]\[1\]"),
+    ({"modalities": {"latent": [3]}}, "reserved"),
+    ({"latent": 0}, "latent"),
+    ({"cause_lr": -1.0}, "cause_lr"),
+    ({"weight_lr": 0}, "weight_lr"),
+    ({"cause_lr": {"visual": 1e-3}}, "missing"),
+    ({"weight_lr": {"visual": 1e-3, "tactile": 1e-3, "latent": 1e-3, "x": 1}}, "unknown"),
+    ({"cause_lr": {"visual": 1e-3, "tactile": float("nan"), "latent": 1e-3}}, "tactile"),
+    ({"activation": "tanh"}, "activation"),
+    ({"leak": 1.5}, "leak"),
+    ({"dtype": "int32"}, "dtype"),
+    ({"cause_init": float("inf")}, "cause_init"),
+    ({"backend": "gpu"}, "backend"),
+    ({"seed": -3}, "seed"),
 ])
 def test_bad_configuration_refused(kwargs, match):
-    full = dict(modalities=MODS, latent=4)
+    full = {"modalities": MODS, "latent": 4}
     full.update(kwargs)
     with pytest.raises(ValueError, match=match):
         MultiPredNet(**full)
@@ -130,13 +130,13 @@ def test_bad_data_refused(net, data):
             net.transform(bad)
     with pytest.raises(ValueError, match="missing"):
         net.fit({"visual": data["visual"]}, epochs=1, progress=False)
-    for kw, match in [(dict(epochs=0), "epochs"), (dict(batch_size=-1), "batch_size"),
-                      (dict(inference_steps=1.5), "inference_steps")]:
+    for kw, match in [({"epochs": 0}, "epochs"), ({"batch_size": -1}, "batch_size"),
+                      ({"inference_steps": 1.5}, "inference_steps")]:
         with pytest.raises(ValueError, match=match):
             net.fit(data, progress=False, **kw)
-    for kw, match in [(dict(max_iter=0), "max_iter"), (dict(tol=-1.0), "tol"),
-                      (dict(tol="fast"), "tol"), (dict(batch_size=0), "batch_size"),
-                      (dict(tol={"visual": [1, 1, 1]}), "missing")]:
+    for kw, match in [({"max_iter": 0}, "max_iter"), ({"tol": -1.0}, "tol"),
+                      ({"tol": "fast"}, "tol"), ({"batch_size": 0}, "batch_size"),
+                      ({"tol": {"visual": [1, 1, 1]}}, "missing")]:
         with pytest.raises(ValueError, match=match):
             net.transform(data, **kw)
     with pytest.raises(ValueError, match="exactly the modalities"):

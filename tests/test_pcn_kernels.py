@@ -77,11 +77,25 @@ def test_weight_step_blas_matches_twin(dtype):
     dd = rng.standard_normal((4, 11)).astype(dtype)
     W1, W2 = W.copy(), W.copy()
     WT = np.ascontiguousarray(W.T)
-    NumbaOps.weight_step(W1, dtype(0.01), c, dd, WT)
-    NumpyOps.weight_step(W2, dtype(0.01), c, dd)
+    NumbaOps().weight_step(W1, dtype(0.01), c, dd, WT)
+    NumpyOps().weight_step(W2, dtype(0.01), c, dd)
     assert np.allclose(W1, W2, rtol=tol(dtype), atol=tol(dtype))
     assert np.allclose(WT, W1.T, rtol=tol(dtype), atol=tol(dtype))
     assert np.allclose(W2, W + 0.02 * c.T @ dd, atol=1e-5)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("B", [1, 4, 5, 7, 10, 12])
+def test_rank_update(dtype, B):
+    rng = np.random.default_rng(B)
+    W = rng.standard_normal((70, 130)).astype(dtype)
+    c = rng.standard_normal((B, 70)).astype(dtype)
+    dd = rng.standard_normal((B, 130)).astype(dtype)
+    W1, W2 = W.copy(), W.copy()
+    _kernels.rank_update(W1, dtype(0.3), c, dd)
+    _numpy_ops.rank_update(W2, dtype(0.3), c, dd)
+    assert np.allclose(W1, W2, rtol=tol(dtype), atol=10 * tol(dtype))
+    assert not np.allclose(W1, W)
 
 
 def test_models_on_both_backends_agree_in_float32():

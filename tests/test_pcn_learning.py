@@ -70,8 +70,8 @@ def test_reconstruct_every_modality(trained):
 
 def test_three_modalities_and_warm_start():
     data, poses = make_synthetic(120, dims={"a": 40, "b": 20, "c": 12}, seed=5)
-    kw = dict(modalities={"a": [16, 8], "b": [12], "c": [10, 6]}, latent=6, cause_lr=0.02,
-              weight_lr=0.005, dtype="float64", seed=2)
+    kw = {"modalities": {"a": [16, 8], "b": [12], "c": [10, 6]}, "latent": 6, "cause_lr": 0.02,
+              "weight_lr": 0.005, "dtype": "float64", "seed": 2}
     net = MultiPredNet(**kw).fit(data, epochs=4, progress=False)
     net.fit(data, epochs=3, progress=False)  # continues: same as one fit of 7 epochs
     ref = MultiPredNet(**kw).fit(data, epochs=7, progress=False)

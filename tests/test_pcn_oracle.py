@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from multipred import MultiPredNet
-from multipred.pcn.model import _State, _Workspace
 from multipred.pcn._ops import get_ops
+from multipred.pcn.model import _State, _Workspace
 
 LEAK = 0.2
 

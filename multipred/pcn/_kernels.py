@@ -25,82 +25,102 @@ FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
 BLOCK = 2048
 
 
-@njit(cache=True, fastmath=FASTMATH, parallel=True, boundscheck=False)
-def rowdot(A, M, out, accumulate=False):
-    """``out[b, k] (+)= sum_j A[b, j] * M[k, j]`` (``A @ M.T``) for C-contiguous arrays."""
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False, inline="always")
+def _rowdot_pairs(A, M, out, p0, p1, accumulate):
+    """``rowdot`` for the rows ``2 p0 .. 2 p1 - 1`` of ``M`` (one thread's share)."""
+    B, J = A.shape
+    zero = np.zeros(1, dtype=out.dtype)[0]
+    B5 = (B // 5) * 5
+    if not accumulate:
+        for b in range(B):
+            for k in range(2 * p0, 2 * p1):
+                out[b, k] = zero
+    for j0 in range(0, J, BLOCK):
+        j1 = min(J, j0 + BLOCK)
+        nj = j1 - j0
+        for b0 in range(0, B5, 5):
+            a0 = A[b0, j0:j1]
+            a1 = A[b0 + 1, j0:j1]
+            a2 = A[b0 + 2, j0:j1]
+            a3 = A[b0 + 3, j0:j1]
+            a4 = A[b0 + 4, j0:j1]
+            for p in range(p0, p1):
+                k = 2 * p
+                w0 = M[k, j0:j1]
+                w1 = M[k + 1, j0:j1]
+                s00 = s01 = s02 = s03 = s04 = zero
+                s10 = s11 = s12 = s13 = s14 = zero
+                for j in range(nj):
+                    x0 = w0[j]
+                    x1 = w1[j]
+                    s00 += a0[j] * x0
+                    s01 += a1[j] * x0
+                    s02 += a2[j] * x0
+                    s03 += a3[j] * x0
+                    s04 += a4[j] * x0
+                    s10 += a0[j] * x1
+                    s11 += a1[j] * x1
+                    s12 += a2[j] * x1
+                    s13 += a3[j] * x1
+                    s14 += a4[j] * x1
+                out[b0, k] += s00
+                out[b0 + 1, k] += s01
+                out[b0 + 2, k] += s02
+                out[b0 + 3, k] += s03
+                out[b0 + 4, k] += s04
+                out[b0, k + 1] += s10
+                out[b0 + 1, k + 1] += s11
+                out[b0 + 2, k + 1] += s12
+                out[b0 + 3, k + 1] += s13
+                out[b0 + 4, k + 1] += s14
+        for b in range(B5, B):  # remaining samples, one at a time
+            ab = A[b, j0:j1]
+            for p in range(p0, p1):
+                k = 2 * p
+                w0 = M[k, j0:j1]
+                w1 = M[k + 1, j0:j1]
+                s0 = s1 = zero
+                for j in range(nj):
+                    s0 += ab[j] * w0[j]
+                    s1 += ab[j] * w1[j]
+                out[b, k] += s0
+                out[b, k + 1] += s1
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False, inline="always")
+def _rowdot_last(A, M, out, accumulate):
+    """The last row of ``M`` when its number of rows is odd."""
     B, J = A.shape
     K = M.shape[0]
-    zero = np.zeros(1, dtype=out.dtype)[0]
-    n_pairs = K // 2
-    n_chunks = min(n_pairs, 64)
-    B5 = (B // 5) * 5
-    for ch in prange(n_chunks):
-        p0 = (n_pairs * ch) // n_chunks
-        p1 = (n_pairs * (ch + 1)) // n_chunks
-        if not accumulate:
-            for b in range(B):
-                for k in range(2 * p0, 2 * p1):
-                    out[b, k] = zero
-        for j0 in range(0, J, BLOCK):
-            j1 = min(J, j0 + BLOCK)
-            nj = j1 - j0
-            for b0 in range(0, B5, 5):
-                a0 = A[b0, j0:j1]
-                a1 = A[b0 + 1, j0:j1]
-                a2 = A[b0 + 2, j0:j1]
-                a3 = A[b0 + 3, j0:j1]
-                a4 = A[b0 + 4, j0:j1]
-                for p in range(p0, p1):
-                    k = 2 * p
-                    w0 = M[k, j0:j1]
-                    w1 = M[k + 1, j0:j1]
-                    s00 = s01 = s02 = s03 = s04 = zero
-                    s10 = s11 = s12 = s13 = s14 = zero
-                    for j in range(nj):
-                        x0 = w0[j]
-                        x1 = w1[j]
-                        s00 += a0[j] * x0
-                        s01 += a1[j] * x0
-                        s02 += a2[j] * x0
-                        s03 += a3[j] * x0
-                        s04 += a4[j] * x0
-                        s10 += a0[j] * x1
-                        s11 += a1[j] * x1
-                        s12 += a2[j] * x1
-                        s13 += a3[j] * x1
-                        s14 += a4[j] * x1
-                    out[b0, k] += s00
-                    out[b0 + 1, k] += s01
-                    out[b0 + 2, k] += s02
-                    out[b0 + 3, k] += s03
-                    out[b0 + 4, k] += s04
-                    out[b0, k + 1] += s10
-                    out[b0 + 1, k + 1] += s11
-                    out[b0 + 2, k + 1] += s12
-                    out[b0 + 3, k + 1] += s13
-                    out[b0 + 4, k + 1] += s14
-            for b in range(B5, B):  # remaining samples, one at a time
-                ab = A[b, j0:j1]
-                for p in range(p0, p1):
-                    k = 2 * p
-                    w0 = M[k, j0:j1]
-                    w1 = M[k + 1, j0:j1]
-                    s0 = s1 = zero
-                    for j in range(nj):
-                        s0 += ab[j] * w0[j]
-                        s1 += ab[j] * w1[j]
-                    out[b, k] += s0
-                    out[b, k + 1] += s1
-    if K % 2 == 1:  # last row of M when K is odd
+    if K % 2 == 1:
         k = K - 1
         for b in range(B):
-            s = zero
+            s = np.zeros(1, dtype=out.dtype)[0]
             for j in range(J):
                 s += A[b, j] * M[k, j]
             if accumulate:
                 out[b, k] += s
             else:
                 out[b, k] = s
+
+
+@njit(cache=True, fastmath=FASTMATH, parallel=True, boundscheck=False)
+def rowdot(A, M, out, accumulate=False):
+    """``out[b, k] (+)= sum_j A[b, j] * M[k, j]`` (``A @ M.T``), rows of ``M`` over threads."""
+    n_pairs = M.shape[0] // 2
+    n_chunks = min(n_pairs, 64)
+    for ch in prange(n_chunks):
+        _rowdot_pairs(A, M, out, (n_pairs * ch) // n_chunks, (n_pairs * (ch + 1)) // n_chunks,
+                      accumulate)
+    _rowdot_last(A, M, out, accumulate)
+    return out
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def rowdot_serial(A, M, out, accumulate=False):
+    """:func:`rowdot` on the calling thread (for products too small to share)."""
+    _rowdot_pairs(A, M, out, 0, M.shape[0] // 2, accumulate)
+    _rowdot_last(A, M, out, accumulate)
     return out
 
 
@@ -140,3 +160,38 @@ def update_latent(z, lr, back):
     for b in range(B):
         for k in range(K):
             z[b, k] -= lr * (-2.0 * back[b, k])
+
+
+@njit(cache=True, fastmath=FASTMATH, parallel=True, boundscheck=False)
+def rank_update(W, alpha, c, dd):
+    """``W[k, j] += alpha * sum_b c[b, k] * dd[b, j]`` in place (``W += alpha c.T @ dd``).
+
+    Rows of ``W`` are split between threads; each row is updated from five samples at a time
+    (one load and one store of ``W`` per five multiply-adds).
+    """
+    K, J = W.shape
+    B = c.shape[0]
+    B5 = (B // 5) * 5
+    n_chunks = min(K, 64)
+    for ch in prange(n_chunks):
+        for k in range((K * ch) // n_chunks, (K * (ch + 1)) // n_chunks):
+            wk = W[k]
+            for b0 in range(0, B5, 5):
+                s0 = alpha * c[b0, k]
+                s1 = alpha * c[b0 + 1, k]
+                s2 = alpha * c[b0 + 2, k]
+                s3 = alpha * c[b0 + 3, k]
+                s4 = alpha * c[b0 + 4, k]
+                d0 = dd[b0]
+                d1 = dd[b0 + 1]
+                d2 = dd[b0 + 2]
+                d3 = dd[b0 + 3]
+                d4 = dd[b0 + 4]
+                for j in range(J):
+                    wk[j] = wk[j] + (s0 * d0[j] + s1 * d1[j] + s2 * d2[j] + s3 * d3[j]
+                                     + s4 * d4[j])
+            for b in range(B5, B):
+                s = alpha * c[b, k]
+                db = dd[b]
+                for j in range(J):
+                    wk[j] = wk[j] + s * db[j]

@@ -58,3 +58,8 @@ def weight_step(W, lr, c, dd):
 def layer_mse(sse, width):
     """Per-sample mean squared error of a layer from its per-sample sum of squared errors."""
     return sse / width
+
+
+def rank_update(W, alpha, c, dd):
+    """``W += alpha * c.T @ dd`` in place."""
+    W += alpha * (c.T @ dd)

@@ -9,6 +9,8 @@ backend is the plain twin used as the reference in tests and benchmarks.
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 from numba import config as numba_config
 
@@ -18,6 +20,8 @@ from multipred.pcn import _kernels, _numpy_ops
 SMALL_BATCH = 32
 #: products with fewer multiply-adds per sample than this always use BLAS
 SMALL_PRODUCT = 4096
+#: products with at least this many multiply-adds are shared between the Numba threads
+PARALLEL_MIN = 1 << 21
 
 
 class NumpyOps:
@@ -58,13 +62,13 @@ class NumbaOps(NumpyOps):
 
     def forward(self, c, W, WT, out):
         if WT is not None and self.use_kernel(c.shape[0], W):
-            return _kernels.rowdot(c, WT, out, False)
+            return _rowdot(c, WT, out)
         np.matmul(c, W, out=out)
         return out
 
     def back(self, dd, W, out):
         if self.use_kernel(dd.shape[0], W):
-            return _kernels.rowdot(dd, W, out, False)
+            return _rowdot(dd, W, out)
         np.matmul(dd, W.T, out=out)
         return out
 
@@ -72,33 +76,43 @@ class NumbaOps(NumpyOps):
     update_causes = staticmethod(_kernels.update_causes)
     update_latent = staticmethod(_kernels.update_latent)
 
-    @staticmethod
-    def weight_step(W, lr, c, dd, WT=None):
-        """``W <- W + 2 lr c.T @ dd`` (and the same on ``WT``) in place through BLAS gemm."""
-        _gemm_update(W, 2.0 * lr, c, dd)
-        if WT is not None:
-            _gemm_update_t(WT, 2.0 * lr, c, dd)
+    def weight_step(self, W, lr, c, dd, WT=None):
+        """``W <- W - lr * (-2 c.T @ dd)`` in place, and the same on the transposed copy.
+
+        Small batches use the ``rank_update`` kernel: a multi-threaded BLAS call here would
+        leave OpenBLAS threads spinning while the Numba threads run the next inference step
+        (measured: 10x slower training on 2 cores).
+        """
+        alpha = W.dtype.type(2.0 * lr)
+        if self.use_kernel(c.shape[0], W):
+            _kernels.rank_update(W, alpha, c, dd)
+            if WT is not None:
+                _kernels.rank_update(WT, alpha, dd, c)
+        else:
+            W += alpha * (c.T @ dd)
+            if WT is not None:
+                WT += alpha * (dd.T @ c)
 
 
-def _gemm(dtype):
-    from scipy.linalg import blas
-    return blas.sgemm if dtype == np.float32 else blas.dgemm
+def _rowdot(A, M, out):
+    if A.size * M.shape[0] >= PARALLEL_MIN:
+        return _kernels.rowdot(A, M, out, False)
+    return _kernels.rowdot_serial(A, M, out, False)
 
 
-def _gemm_update(W, alpha, c, dd):
-    # W (C order, (n, d)) is W.T in Fortran order (d, n): W.T += alpha * dd.T @ c
-    gemm = _gemm(W.dtype)
-    res = gemm(alpha, dd, c, beta=1.0, c=W.T, trans_a=1, overwrite_c=1)
-    if not np.shares_memory(res, W):  # pragma: no cover - scipy made a copy
-        W[...] = res.T
-
-
-def _gemm_update_t(WT, alpha, c, dd):
-    # WT (C order, (d, n)) is WT.T in Fortran order (n, d): WT.T += alpha * c.T @ dd
-    gemm = _gemm(WT.dtype)
-    res = gemm(alpha, c, dd, beta=1.0, c=WT.T, trans_a=1, overwrite_c=1)
-    if not np.shares_memory(res, WT):  # pragma: no cover
-        WT[...] = res.T
+@contextlib.contextmanager
+def numba_threads(n):
+    """Run the block with ``n`` Numba threads (None: leave the current setting)."""
+    if n is None or numba_config.DISABLE_JIT:
+        yield
+        return
+    import numba
+    old = numba.get_num_threads()
+    numba.set_num_threads(min(int(n), numba_config.NUMBA_NUM_THREADS))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(old)
 
 
 BACKENDS = ("auto", "numba", "numpy")

@@ -17,9 +17,14 @@ from collections.abc import Mapping
 import numpy as np
 
 from multipred._progress import progress as _progress_bar
-from multipred._validation import (check_array, check_data, check_positive_float,
-                                   check_positive_int, n_samples)
-from multipred.pcn._ops import BACKENDS, SMALL_BATCH, get_ops
+from multipred._validation import (
+    check_array,
+    check_data,
+    check_positive_float,
+    check_positive_int,
+    n_samples,
+)
+from multipred.pcn._ops import BACKENDS, SMALL_BATCH, get_ops, numba_threads
 
 log = logging.getLogger(__name__)
 
@@ -108,6 +113,10 @@ class MultiPredNet:
     backend : {"auto", "numba", "numpy"}
         ``"numba"`` runs the Numba kernels (BLAS for large batches), ``"numpy"`` the plain NumPy
         twin; ``"auto"`` picks Numba unless its JIT is disabled (``NUMBA_DISABLE_JIT=1``).
+    n_threads : int, optional
+        Numba threads for the large kernels (default: Numba's setting, all cores). Use 1 on a
+        machine whose cores are busy with other work: a parallel kernel waits for its slowest
+        thread.
 
     Attributes
     ----------
@@ -125,7 +134,7 @@ class MultiPredNet:
 
     def __init__(self, modalities, latent=100, cause_lr=None, weight_lr=None, cause_init=0.1,
                  activation="leaky_relu", leak=0.2, dtype="float32", seed=0, backend="auto",
-                 random_state=None):
+                 n_threads=None, random_state=None):
         if random_state is not None:
             seed = random_state
         self.modalities = _check_modalities(modalities)
@@ -159,6 +168,8 @@ class MultiPredNet:
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         self.backend = backend
+        self.n_threads = None if n_threads is None else check_positive_int(n_threads,
+                                                                            "n_threads")
         if seed is not None and not isinstance(seed, np.random.Generator):
             seed = check_positive_int(seed, "seed", minimum=0)
         self.seed = seed
@@ -182,7 +193,7 @@ class MultiPredNet:
                 "weight_lr": dict(self._weight_lr), "cause_init": self.cause_init,
                 "activation": self.activation, "leak": self.leak, "dtype": self.dtype,
                 "seed": self.seed if isinstance(self.seed, int) else None,
-                "backend": self.backend}
+                "backend": self.backend, "n_threads": self.n_threads}
 
     def __repr__(self):
         mods = ", ".join(f"{m}: {s}" for m, s in self.modalities.items())
@@ -211,7 +222,7 @@ class MultiPredNet:
         self
         """
         if not isinstance(input_dims, Mapping):
-            raise ValueError(f"input_dims must be a dict modality -> int, got "
+            raise TypeError(f"input_dims must be a dict modality -> int, got "
                              f"{type(input_dims).__name__}")
         unknown = [k for k in input_dims if k not in self.modalities]
         missing = [k for k in self.modalities if k not in input_dims]
@@ -382,10 +393,15 @@ class MultiPredNet:
         ops = get_ops(self.backend)
         B = min(batch_size, n)
         WT, WzT = self._transposes(ops, B)
-        spaces = {}
-        present = list(self.modalities)
         bar = _progress_bar(range(epochs), enable=progress, desc="MultiPredNet fit",
                             unit="epoch")
+        with numba_threads(self.n_threads):
+            self._fit_epochs(bar, ops, X, n, B, WT, WzT, inference_steps, shuffle)
+        return self
+
+    def _fit_epochs(self, bar, ops, X, n, B, WT, WzT, inference_steps, shuffle):
+        spaces = {}
+        present = list(self.modalities)
         for _ in bar:
             snapshot = self._snapshot()
             order = self._rng.permutation(n) if shuffle else np.arange(n)
@@ -415,7 +431,6 @@ class MultiPredNet:
             self._record_epoch(sums, n)
             if hasattr(bar, "set_postfix"):
                 bar.set_postfix(energy=f"{self.history_[-1]['energy']:.4g}")
-        return self
 
     def _weight_update(self, ops, st, ws, WT, WzT):
         dt = self._dtype.type
@@ -554,10 +569,11 @@ class MultiPredNet:
         n_iter = np.zeros(n, np.int64)
         conv = np.zeros(n, bool)
         cache = {}
-        for c0 in range(0, n, batch_size):
-            sl = slice(c0, min(n, c0 + batch_size))
-            x = {m: a[sl] for m, a in X.items()}
-            self._infer_chunk(ops, x, present, max_iter, crit, sl, out, n_iter, conv, cache)
+        with numba_threads(self.n_threads):
+            for c0 in range(0, n, batch_size):
+                sl = slice(c0, min(n, c0 + batch_size))
+                x = {m: a[sl] for m, a in X.items()}
+                self._infer_chunk(ops, x, present, max_iter, crit, sl, out, n_iter, conv, cache)
         if not np.all(np.isfinite(out.z)):
             raise ValueError("inference diverged (non-finite causes); lower cause_lr "
                              f"(now {self._cause_lr})")
@@ -696,7 +712,7 @@ class MultiPredNet:
         ``causes`` is a dict like :meth:`infer` returns (``"causes"``, ``"latent"``). Mainly
         for checks: the cause gradients of :meth:`fit` are the derivatives of this energy.
         """
-        X, present, n = self._prepare(data)
+        X, _present, n = self._prepare(data)
         if causes is None:
             st = self._new_state(n)
         else:
