@@ -39,9 +39,8 @@ def blas_thread_counts():
     out = {}
     try:
         with open("/proc/self/maps") as fh:
-            libs = sorted({line.split()[-1] for line in fh if "openblas" in line.lower()
-                           and line.strip().endswith(".so") or "openblas" in line.lower()
-                           and ".so" in line.split()[-1]})
+            libs = sorted({line.split()[-1] for line in fh
+                           if "openblas" in line.lower() and ".so" in line.split()[-1]})
     except OSError:
         return out
     for path in libs:
@@ -56,6 +55,27 @@ def blas_thread_counts():
                 out[os.path.basename(path)] = int(fn())
                 break
     return out
+
+
+def set_blas_threads(n):
+    """Set the thread count of every loaded OpenBLAS (NumPy's and SciPy's); best effort."""
+    try:
+        with open("/proc/self/maps") as fh:
+            libs = sorted({line.split()[-1] for line in fh
+                           if "openblas" in line.lower() and ".so" in line.split()[-1]})
+    except OSError:
+        return
+    for path in libs:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for sym in ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads",
+                    "openblas_set_num_threads64_", "openblas_set_num_threads"):
+            fn = getattr(lib, sym, None)
+            if fn is not None:
+                fn(int(n))
+                break
 
 
 def timed(fn, repeat=1):
@@ -96,24 +116,39 @@ def main(argv=None):
     print(f"cores {os.cpu_count()}, load average {os.getloadavg()[0]:.2f}; numba threads "
           f"{numba.get_num_threads()}; OpenBLAS threads {blas_thread_counts()}")
 
-    def make(backend):
-        net = MultiPredNet(**PAPER, backend=backend, seed=0)
+    def make(backend, n_threads=None):
+        net = MultiPredNet(**PAPER, backend=backend, seed=0, n_threads=n_threads)
         net.initialize(DIMS)
         return net
 
-    # ---- training
-    results = {}
-    for backend in ("numba", "numpy"):
-        net = make(backend)
+    repeat = 1 if quick else 2
+    blas_default = max(blas_thread_counts().values() or [1])
+    max_threads = numba.get_num_threads()
+
+    def train_rate(backend, n_threads=None):
+        net = make(backend, n_threads)
         warm = {m: a[:10] for m, a in data.items()}
         net.fit(warm, epochs=1, batch_size=10, progress=False)  # compile / warm caches
-        t = timed(lambda net=net: net.fit(data, epochs=1, batch_size=10, progress=False,
-                                          reset_causes=True))
-        results[backend] = n_train / t
-    print(f"\ntraining (1 epoch of {n_train} samples):")
-    print(f"  numba backend   {results['numba']:8.1f} samples/s")
-    print(f"  NumPy twin      {results['numpy']:8.1f} samples/s   ratio numba/numpy "
-          f"{results['numba'] / results['numpy']:.2f}x  (target >= 1.7x, >= 100 samples/s)")
+        t = timed(lambda: net.fit(data, epochs=1, batch_size=10, progress=False,
+                                  reset_causes=True), repeat)
+        return n_train / t
+
+    # ---- training
+    print(f"\ntraining (1 epoch of {n_train} samples, best of {repeat}):")
+    nb = {}
+    for th in sorted({1, max_threads}):
+        nb[th] = train_rate("numba", th)
+        print(f"  numba backend, {th} thread(s)     {nb[th]:8.1f} samples/s")
+    tw = {}
+    for th in sorted({1, blas_default}):
+        set_blas_threads(th)
+        tw[th] = train_rate("numpy")
+        print(f"  NumPy twin, {th} BLAS thread(s)   {tw[th]:8.1f} samples/s")
+    set_blas_threads(blas_default)
+    best_nb, best_tw = max(nb.values()), max(tw.values())
+    results = {"numba": best_nb, "numpy": best_tw}
+    print(f"  best numba / best twin {best_nb / best_tw:.2f}x (target >= 1.7x); best numba "
+          f"{best_nb:.1f} samples/s (target >= 100)")
 
     # GEMM floor for one training minibatch: the same products through BLAS, nothing else
     net = make("numpy")
@@ -132,11 +167,15 @@ def main(argv=None):
         for c, d, W in zip(cs, ds, shapes):
             c @ W
             c.T @ d
-    minibatch_gemms()
-    t_gemm = timed(minibatch_gemms, repeat=3)
+    t_gemm = float("inf")
+    for th in sorted({1, blas_default}):
+        set_blas_threads(th)
+        minibatch_gemms()
+        t_gemm = min(t_gemm, timed(minibatch_gemms, repeat=3))
+    set_blas_threads(blas_default)
     flops = 2 * B * sum(W.size for W in shapes) * (2 * 20 + 2)
-    print(f"  GEMM floor      {B / t_gemm:8.1f} samples/s   (BLAS alone for the same products: "
-          f"{flops / t_gemm / 1e9:.1f} GFLOP/s); numba/GEMM-floor "
+    print(f"  GEMM floor (best BLAS threads) {B / t_gemm:8.1f} samples/s   (BLAS alone for the "
+          f"same products: {flops / t_gemm / 1e9:.1f} GFLOP/s); best numba/GEMM-floor "
           f"{results['numba'] * t_gemm / B:.2f}x")
     print(f"  numba backend reaches {flops / B * results['numba'] / 1e9:.1f} GFLOP/s useful work")
     Wv = net.weights["visual"][0]
@@ -169,9 +208,12 @@ def main(argv=None):
     t_nb = timed(lambda: nets["numba"].transform(tr, max_iter=iters, tol=0, batch_size=n_tr))
     t_np = timed(lambda: nets["numpy"].transform(tr, max_iter=iters, tol=0, batch_size=n_tr))
     single = {m: a[:n_single] for m, a in tr.items()}
-    t_1s = timed(lambda: nets["numba"].transform(single, max_iter=iters, tol=0, batch_size=1))
+    t_1s = float("inf")
+    for th in sorted({1, max_threads}):
+        one = make("numba", th)
+        t_1s = min(t_1s, timed(lambda one=one: one.transform(single, max_iter=iters, tol=0,
+                                                            batch_size=1)))
     r_b, r_np, r_1 = n_tr / t_nb, n_tr / t_np, n_single / t_1s
-
     Bt = n_tr
     ct = [np.full((Bt, W.shape[0]), 0.1, np.float32) for W in shapes]
     dt_ = [np.full((Bt, W.shape[1]), 0.1, np.float32) for W in shapes]
@@ -187,7 +229,8 @@ def main(argv=None):
     print(f"  NumPy twin      {r_np:8.2f} samples/s   ratio numba/numpy {r_b / r_np:.2f}x")
     print(f"  GEMM floor      {Bt / t_tg:8.2f} samples/s   numba/GEMM-floor "
           f"{r_b * t_tg / Bt:.2f}x")
-    print(f"  sample by sample (batch_size=1, {n_single} samples) {r_1:8.3f} samples/s; "
+    print(f"  sample by sample (batch_size=1, {n_single} samples, best Numba threads) "
+          f"{r_1:8.3f} samples/s; "
           f"batched / sample-by-sample {r_b / r_1:.1f}x (target >= 3x)")
     return 0
 
