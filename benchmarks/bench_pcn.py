@@ -103,7 +103,7 @@ def main(argv=None):
 
     quick = args.quick
     n_train = 30 if quick else 100
-    n_tr = 20 if quick else 100          # samples for batched transform
+    n_tr = 20 if quick else 50           # samples for batched transform
     n_single = 2 if quick else 4         # samples for sample-by-sample inference
     iters = 50 if quick else 500
     rng = np.random.default_rng(0)
