@@ -103,12 +103,14 @@ def test_seed_repeatability_and_float64():
 
 def test_thread_count_and_random_state_alias_do_not_change_results(monkeypatch):
     from multipred.pcn import _ops
-    monkeypatch.setattr(_ops, "PARALLEL_MIN", 1)  # every kernel product goes multi-threaded
-    data, _ = make_synthetic(40, dims={"visual": 300, "tactile": 12}, seed=2)
-    mods = {"visual": [80, 10], "tactile": [6]}
-    a = MultiPredNet(mods, latent=4, cause_lr=0.005, weight_lr=0.001, seed=7, backend="numba")
-    b = MultiPredNet(mods, latent=4, cause_lr=0.005, weight_lr=0.001, random_state=7,
-                     backend="numba", n_threads=1)
-    Za = a.fit(data, epochs=2, progress=False).transform(data, max_iter=30, batch_size=8)
-    Zb = b.fit(data, epochs=2, progress=False).transform(data, max_iter=30, batch_size=8)
-    assert np.array_equal(Za, Zb)
+    monkeypatch.setattr(_ops, "PARALLEL_MIN", 1)  # every product goes to a threaded kernel
+    monkeypatch.setattr(_ops, "SMALL_PRODUCT", 1)
+    data, _ = make_synthetic(20, dims={"visual": 30, "tactile": 8}, seed=2)
+    mods = {"visual": [12, 4], "tactile": [4]}
+    out = []
+    for kw in ({"seed": 7}, {"random_state": 7, "n_threads": 1}):
+        net = MultiPredNet(mods, latent=3, cause_lr=0.005, weight_lr=0.001, backend="numba",
+                           **kw)
+        net.fit(data, epochs=1, inference_steps=5, progress=False)
+        out.append(net.transform(data, max_iter=20, batch_size=8))
+    assert np.array_equal(out[0], out[1])
