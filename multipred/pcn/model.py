@@ -210,7 +210,8 @@ class MultiPredNet:
 
         ``W ~ U(-r, r)``, ``r = sqrt(6 / (n_l + n_{l-1}))``; drawn in float64 from the model's
         generator (modalities in order, layers input side first, then the latent matrices) and
-        cast to ``dtype``.
+        cast to ``dtype``. An integer seed restarts the generator, so every ``initialize``
+        of a model gives the same weights.
 
         Parameters
         ----------
@@ -231,6 +232,8 @@ class MultiPredNet:
                              f"{list(self.modalities)}; unknown {unknown}, missing {missing}")
         dims = {m: check_positive_int(input_dims[m], f"input_dims[{m!r}]")
                 for m in self.modalities}
+        if not isinstance(self.seed, np.random.Generator):  # same seed, same start
+            self._rng = np.random.default_rng(self.seed)
         rng = self._rng
         weights = {}
         for m, sizes in self.modalities.items():
