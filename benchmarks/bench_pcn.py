@@ -121,31 +121,35 @@ def main(argv=None):
         net.initialize(DIMS)
         return net
 
-    repeat = 1 if quick else 2
+    repeat = 1 if quick else 3
     blas_default = max(blas_thread_counts().values() or [1])
     max_threads = numba.get_num_threads()
 
-    def train_rate(backend, n_threads=None):
-        net = make(backend, n_threads)
-        warm = {m: a[:10] for m, a in data.items()}
-        net.fit(warm, epochs=1, batch_size=10, progress=False)  # compile / warm caches
-        t = timed(lambda: net.fit(data, epochs=1, batch_size=10, progress=False,
-                                  reset_causes=True), repeat)
-        return n_train / t
-
-    # ---- training
-    print(f"\ntraining (1 epoch of {n_train} samples, best of {repeat}):")
-    nb = {}
-    for th in sorted({1, max_threads}):
-        nb[th] = train_rate("numba", th)
-        print(f"  numba backend, {th} thread(s)     {nb[th]:8.1f} samples/s")
-    tw = {}
-    for th in sorted({1, blas_default}):
-        set_blas_threads(th)
-        tw[th] = train_rate("numpy")
-        print(f"  NumPy twin, {th} BLAS thread(s)   {tw[th]:8.1f} samples/s")
+    # configurations measured in interleaved rounds (best of `repeat`), so that a burst of
+    # load from other processes does not favour whichever configuration ran at a quiet moment
+    configs = [(f"numba backend, {th} thread(s)", "numba", th, None)
+               for th in sorted({1, max_threads})]
+    configs += [(f"NumPy twin, {th} BLAS thread(s)", "numpy", None, th)
+                for th in sorted({1, blas_default})]
+    nets = {}
+    warm = {m: a[:10] for m, a in data.items()}
+    for label, backend, th, _ in configs:
+        nets[label] = make(backend, th)
+        nets[label].fit(warm, epochs=1, batch_size=10, progress=False)  # compile, warm caches
+    best = dict.fromkeys(nets, float("inf"))
+    for _ in range(repeat):
+        for label, _, _, bt in configs:
+            set_blas_threads(bt or blas_default)
+            net = nets[label]
+            best[label] = min(best[label], timed(
+                lambda net=net: net.fit(data, epochs=1, batch_size=10, progress=False,
+                                        reset_causes=True)))
     set_blas_threads(blas_default)
-    best_nb, best_tw = max(nb.values()), max(tw.values())
+    print(f"\ntraining (1 epoch of {n_train} samples, best of {repeat} interleaved rounds):")
+    for label in nets:
+        print(f"  {label:32s} {n_train / best[label]:8.1f} samples/s")
+    best_nb = max(n_train / best[k] for k in nets if k.startswith("numba"))
+    best_tw = max(n_train / best[k] for k in nets if k.startswith("NumPy"))
     results = {"numba": best_nb, "numpy": best_tw}
     print(f"  best numba / best twin {best_nb / best_tw:.2f}x (target >= 1.7x); best numba "
           f"{best_nb:.1f} samples/s (target >= 100)")
@@ -201,18 +205,21 @@ def main(argv=None):
     tr = {m: a[:n_tr] for m, a in data.items()}
     if n_tr > n_train:
         tr = {m: np.resize(a, (n_tr, a.shape[1])) for m, a in data.items()}
-    nets = {}
-    for backend in ("numba", "numpy"):
-        nets[backend] = make(backend)
-        nets[backend].transform({m: a[:2] for m, a in tr.items()}, max_iter=2, tol=0)
-    t_nb = timed(lambda: nets["numba"].transform(tr, max_iter=iters, tol=0, batch_size=n_tr))
-    t_np = timed(lambda: nets["numpy"].transform(tr, max_iter=iters, tol=0, batch_size=n_tr))
+    tnets = {"numba": make("numba"), "numpy": make("numpy")}
     single = {m: a[:n_single] for m, a in tr.items()}
-    t_1s = float("inf")
-    for th in sorted({1, max_threads}):
-        one = make("numba", th)
-        t_1s = min(t_1s, timed(lambda one=one: one.transform(single, max_iter=iters, tol=0,
-                                                            batch_size=1)))
+    ones = {th: make("numba", th) for th in sorted({1, max_threads})}
+    for net in list(tnets.values()) + list(ones.values()):
+        net.transform({m: a[:2] for m, a in tr.items()}, max_iter=2, tol=0)
+        net.transform({m: a[:1] for m, a in tr.items()}, max_iter=2, tol=0, batch_size=1)
+    t_nb = t_np = t_1s = float("inf")
+    for _ in range(1 if quick else 2):
+        t_nb = min(t_nb, timed(lambda: tnets["numba"].transform(tr, max_iter=iters, tol=0,
+                                                                batch_size=n_tr)))
+        t_np = min(t_np, timed(lambda: tnets["numpy"].transform(tr, max_iter=iters, tol=0,
+                                                                batch_size=n_tr)))
+        for one in ones.values():
+            t_1s = min(t_1s, timed(lambda one=one: one.transform(single, max_iter=iters, tol=0,
+                                                                batch_size=1)))
     r_b, r_np, r_1 = n_tr / t_nb, n_tr / t_np, n_single / t_1s
     Bt = n_tr
     ct = [np.full((Bt, W.shape[0]), 0.1, np.float32) for W in shapes]

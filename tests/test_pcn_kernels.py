@@ -5,7 +5,8 @@ import pytest
 
 from multipred.pcn import _kernels, _numpy_ops
 
-SHAPES = [(1, 1, 1), (1, 7, 3), (3, 5, 4), (5, 9, 2), (7, 33, 9), (10, 2100, 6), (12, 40, 31)]
+SHAPES = [(1, 1, 1), (1, 7, 3), (3, 5, 4), (5, 9, 2), (7, 33, 9), (10, 2100, 6), (12, 40, 31),
+          (15, 50, 7), (16, 1030, 4), (23, 64, 3)]
 
 
 def tol(dtype):
@@ -22,9 +23,12 @@ def test_rowdot(dtype, shape, accumulate):
     M = rng.standard_normal((K, J)).astype(dtype)
     start = rng.standard_normal((B, K)).astype(dtype)
     o1, o2 = start.copy(), start.copy()
+    o3 = start.copy()
     _kernels.rowdot(A, M, o1, accumulate)
+    _kernels.rowdot_serial(A, M, o3, accumulate)
     _numpy_ops.rowdot(A, M, o2, accumulate)
     assert o1.dtype == dtype
+    assert np.array_equal(o1, o3)  # threads split rows of M: no change in the arithmetic
     scale = np.abs(A).sum(axis=1)[:, None] * np.abs(M).max() + np.abs(start)
     assert np.all(np.abs(o1 - o2) <= tol(dtype) * scale)
 

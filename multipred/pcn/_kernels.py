@@ -2,9 +2,9 @@
 
 ``rowdot`` is the small-batch matrix product ``A @ M.T`` for C-contiguous ``A`` (batch, J) and
 ``M`` (K, J): every output element is a dot product over a contiguous row, computed for a tile of
-5 samples x 2 rows of ``M`` at once so that each loaded element of ``M`` feeds five
-multiply-adds, with ``J`` split into blocks that keep the sample tile in L1 cache. The rows of
-``M`` are divided between threads (``prange``), so threads never write the same output.
+10 samples x 2 rows of ``M`` at once (then 5 x 2, then single samples) so that each loaded
+element of ``M`` feeds ten multiply-adds, with ``J`` split into blocks that keep the sample
+tile in L1 cache. The rows of ``M`` are divided between threads (``prange``), so threads never write the same output.
 At minibatch 10 this beats OpenBLAS, whose small-m GEMM path is slow here (see
 ``benchmarks/bench_pcn.py``); large batches go to BLAS instead (the model decides).
 
@@ -21,8 +21,8 @@ from numba import njit, prange
 #: LLVM fast-math flags: re-association and contraction, never "no NaNs" / "no infs"
 FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
 
-#: columns per block in rowdot (sample tile of 5 x BLOCK floats stays in L1)
-BLOCK = 2048
+#: columns per block in rowdot (a tile of 10 samples x BLOCK floats stays in L1)
+BLOCK = 1024
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False, inline="always")
@@ -30,7 +30,8 @@ def _rowdot_pairs(A, M, out, p0, p1, accumulate):
     """``rowdot`` for the rows ``2 p0 .. 2 p1 - 1`` of ``M`` (one thread's share)."""
     B, J = A.shape
     zero = np.zeros(1, dtype=out.dtype)[0]
-    B5 = (B // 5) * 5
+    B10 = (B // 10) * 10
+    B5 = B10 + ((B - B10) // 5) * 5
     if not accumulate:
         for b in range(B):
             for k in range(2 * p0, 2 * p1):
@@ -38,7 +39,77 @@ def _rowdot_pairs(A, M, out, p0, p1, accumulate):
     for j0 in range(0, J, BLOCK):
         j1 = min(J, j0 + BLOCK)
         nj = j1 - j0
-        for b0 in range(0, B5, 5):
+        for b0 in range(0, B10, 10):  # 10 samples x 2 rows: each row element feeds 10 FMAs
+            a0 = A[b0, j0:j1]
+            a1 = A[b0 + 1, j0:j1]
+            a2 = A[b0 + 2, j0:j1]
+            a3 = A[b0 + 3, j0:j1]
+            a4 = A[b0 + 4, j0:j1]
+            a5 = A[b0 + 5, j0:j1]
+            a6 = A[b0 + 6, j0:j1]
+            a7 = A[b0 + 7, j0:j1]
+            a8 = A[b0 + 8, j0:j1]
+            a9 = A[b0 + 9, j0:j1]
+            for p in range(p0, p1):
+                k = 2 * p
+                w0 = M[k, j0:j1]
+                w1 = M[k + 1, j0:j1]
+                s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = s8 = s9 = zero
+                t0 = t1 = t2 = t3 = t4 = t5 = t6 = t7 = t8 = t9 = zero
+                for j in range(nj):
+                    x = w0[j]
+                    y = w1[j]
+                    v0 = a0[j]
+                    v1 = a1[j]
+                    v2 = a2[j]
+                    v3 = a3[j]
+                    v4 = a4[j]
+                    v5 = a5[j]
+                    v6 = a6[j]
+                    v7 = a7[j]
+                    v8 = a8[j]
+                    v9 = a9[j]
+                    s0 += v0 * x
+                    s1 += v1 * x
+                    s2 += v2 * x
+                    s3 += v3 * x
+                    s4 += v4 * x
+                    s5 += v5 * x
+                    s6 += v6 * x
+                    s7 += v7 * x
+                    s8 += v8 * x
+                    s9 += v9 * x
+                    t0 += v0 * y
+                    t1 += v1 * y
+                    t2 += v2 * y
+                    t3 += v3 * y
+                    t4 += v4 * y
+                    t5 += v5 * y
+                    t6 += v6 * y
+                    t7 += v7 * y
+                    t8 += v8 * y
+                    t9 += v9 * y
+                out[b0, k] += s0
+                out[b0 + 1, k] += s1
+                out[b0 + 2, k] += s2
+                out[b0 + 3, k] += s3
+                out[b0 + 4, k] += s4
+                out[b0 + 5, k] += s5
+                out[b0 + 6, k] += s6
+                out[b0 + 7, k] += s7
+                out[b0 + 8, k] += s8
+                out[b0 + 9, k] += s9
+                out[b0, k + 1] += t0
+                out[b0 + 1, k + 1] += t1
+                out[b0 + 2, k + 1] += t2
+                out[b0 + 3, k + 1] += t3
+                out[b0 + 4, k + 1] += t4
+                out[b0 + 5, k + 1] += t5
+                out[b0 + 6, k + 1] += t6
+                out[b0 + 7, k + 1] += t7
+                out[b0 + 8, k + 1] += t8
+                out[b0 + 9, k + 1] += t9
+        for b0 in range(B10, B5, 5):
             a0 = A[b0, j0:j1]
             a1 = A[b0 + 1, j0:j1]
             a2 = A[b0 + 2, j0:j1]
