@@ -7,6 +7,6 @@ extra that brings what they need: ``multipred[sim]`` (pybullet, OpenCV) for the 
 
 __version__ = "0.1.0"
 
-from multipred.pcn import MultiPredNet  # noqa: E402
+from multipred.pcn import MultiPredNet
 
-__all__ = ["__version__", "MultiPredNet"]
+__all__ = ["MultiPredNet", "__version__"]
