@@ -24,7 +24,7 @@ def test_rowdot(dtype, shape, accumulate):
     start = rng.standard_normal((B, K)).astype(dtype)
     o1, o2 = start.copy(), start.copy()
     o3 = start.copy()
-    _kernels.rowdot(A, M, o1, accumulate)
+    _kernels.rowdot(A, M, o1, accumulate, 3)
     _kernels.rowdot_serial(A, M, o3, accumulate)
     _numpy_ops.rowdot(A, M, o2, accumulate)
     assert o1.dtype == dtype

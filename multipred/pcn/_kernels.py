@@ -176,10 +176,14 @@ def _rowdot_last(A, M, out, accumulate):
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=True, boundscheck=False)
-def rowdot(A, M, out, accumulate=False):
-    """``out[b, k] (+)= sum_j A[b, j] * M[k, j]`` (``A @ M.T``), rows of ``M`` over threads."""
+def rowdot(A, M, out, accumulate=False, n_chunks=64):
+    """``out[b, k] (+)= sum_j A[b, j] * M[k, j]`` (``A @ M.T``), rows of ``M`` over threads.
+
+    The rows are cut into ``n_chunks`` contiguous pieces (best: the number of threads, so
+    that each thread reads the sample tile once).
+    """
     n_pairs = M.shape[0] // 2
-    n_chunks = min(n_pairs, 64)
+    n_chunks = max(1, min(n_pairs, n_chunks))
     for ch in prange(n_chunks):
         _rowdot_pairs(A, M, out, (n_pairs * ch) // n_chunks, (n_pairs * (ch + 1)) // n_chunks,
                       accumulate)

@@ -96,8 +96,15 @@ class NumbaOps(NumpyOps):
 
 def _rowdot(A, M, out):
     if A.size * M.shape[0] >= PARALLEL_MIN:
-        return _kernels.rowdot(A, M, out, False)
+        return _kernels.rowdot(A, M, out, False, _n_threads())
     return _kernels.rowdot_serial(A, M, out, False)
+
+
+def _n_threads():
+    if numba_config.DISABLE_JIT:
+        return 1
+    import numba
+    return numba.get_num_threads()
 
 
 @contextlib.contextmanager
