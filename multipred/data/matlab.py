@@ -120,7 +120,7 @@ def _images_to_cell(images: np.ndarray) -> np.ndarray:
 def write_matlab(dataset: Dataset, folder) -> Path:
     """Write ``dataset`` into ``folder`` in the authors' layout (plus the extra fields)."""
     if not isinstance(dataset, Dataset):
-        raise ValueError(f"dataset must be a Dataset, got {type(dataset).__name__}")  # noqa: TRY004
+        raise ValueError(f"dataset must be a Dataset, got {type(dataset).__name__}")
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     theta, xy = tactile_to_matlab(dataset.tactile.astype(np.float64))

@@ -51,7 +51,7 @@ class Preprocessor:
     def fit(self, dataset: Dataset) -> Preprocessor:
         """Learn the tactile min/max (and the image shape) from the training ``dataset``."""
         if not isinstance(dataset, Dataset):
-            raise ValueError(f"fit needs a Dataset, got {type(dataset).__name__}")  # noqa: TRY004
+            raise ValueError(f"fit needs a Dataset, got {type(dataset).__name__}")
         t = dataset.tactile.astype(np.float64)
         self.tactile_min_ = t.min(axis=0)
         self.tactile_max_ = t.max(axis=0)
@@ -76,7 +76,7 @@ class Preprocessor:
         """Return ``{"visual": (n, H*W*3) in [0, 1], "tactile": (n, 72) scaled}``."""
         self._check_fitted()
         if not isinstance(dataset, Dataset):
-            raise ValueError(f"transform needs a Dataset, got {type(dataset).__name__}")  # noqa: TRY004
+            raise ValueError(f"transform needs a Dataset, got {type(dataset).__name__}")
         images = self._images(dataset)
         if tuple(images.shape[1:]) != self.image_shape_:
             raise ValueError(f"images have shape {images.shape[1:]}, the preprocessor was fitted "
