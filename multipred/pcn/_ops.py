@@ -1,0 +1,136 @@
+"""Backends: the operations one inference step needs, on Numba kernels or on NumPy alone.
+
+A backend object offers ``forward(c, W, WT, out)`` (``c @ W``), ``back(dd, W, out)``
+(``dd @ W.T``), ``act_error``, ``update_causes``, ``update_latent`` and ``weight_step``. The
+Numba backend sends small-batch products of large matrices to the ``rowdot`` kernel (which needs
+the transposed weights ``WT`` for the forward product) and everything else to BLAS; the NumPy
+backend is the plain twin used as the reference in tests and benchmarks.
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+import numpy as np
+from numba import config as numba_config
+
+from multipred.pcn import _kernels, _numpy_ops
+
+#: batches at most this large use the rowdot kernel for big products; larger ones use BLAS
+SMALL_BATCH = 32
+#: products with fewer multiply-adds per sample than this always use BLAS
+SMALL_PRODUCT = 4096
+#: products with at least this many multiply-adds are shared between the Numba threads
+PARALLEL_MIN = 1 << 21
+
+
+class NumpyOps:
+    """Plain NumPy / BLAS operations (the twin of :class:`NumbaOps`)."""
+
+    name = "numpy"
+    needs_transpose = False
+
+    def use_kernel(self, batch, W):
+        return False
+
+    def forward(self, c, W, WT, out):
+        np.matmul(c, W, out=out)
+        return out
+
+    def back(self, dd, W, out):
+        np.matmul(dd, W.T, out=out)
+        return out
+
+    act_error = staticmethod(_numpy_ops.act_error)
+    update_causes = staticmethod(_numpy_ops.update_causes)
+    update_latent = staticmethod(_numpy_ops.update_latent)
+
+    @staticmethod
+    def weight_step(W, lr, c, dd, WT=None):
+        """``W <- W - lr * (-2 c.T @ dd)`` in place (``WT`` is unused: no transposed copies)."""
+        _numpy_ops.weight_step(W, lr, c, dd)
+
+
+class NumbaOps(NumpyOps):
+    """Numba kernels for the small-batch products and element-wise passes, BLAS elsewhere."""
+
+    name = "numba"
+    needs_transpose = True
+
+    def use_kernel(self, batch, W):
+        return batch <= SMALL_BATCH and W.size >= SMALL_PRODUCT
+
+    def forward(self, c, W, WT, out):
+        if WT is not None and self.use_kernel(c.shape[0], W):
+            return _rowdot(c, WT, out)
+        np.matmul(c, W, out=out)
+        return out
+
+    def back(self, dd, W, out):
+        if self.use_kernel(dd.shape[0], W):
+            return _rowdot(dd, W, out)
+        np.matmul(dd, W.T, out=out)
+        return out
+
+    act_error = staticmethod(_kernels.act_error)
+    update_causes = staticmethod(_kernels.update_causes)
+    update_latent = staticmethod(_kernels.update_latent)
+
+    def weight_step(self, W, lr, c, dd, WT=None):
+        """``W <- W - lr * (-2 c.T @ dd)`` in place, and the same on the transposed copy.
+
+        Small batches use the ``rank_update`` kernel: a multi-threaded BLAS call here would
+        leave OpenBLAS threads spinning while the Numba threads run the next inference step
+        (measured: 10x slower training on 2 cores).
+        """
+        alpha = W.dtype.type(2.0 * lr)
+        if self.use_kernel(c.shape[0], W):
+            _kernels.rank_update(W, alpha, c, dd)
+            if WT is not None:
+                _kernels.rank_update(WT, alpha, dd, c)
+        else:
+            W += alpha * (c.T @ dd)
+            if WT is not None:
+                WT += alpha * (dd.T @ c)
+
+
+def _rowdot(A, M, out):
+    if A.size * M.shape[0] >= PARALLEL_MIN:
+        return _kernels.rowdot(A, M, out, False, _n_threads())
+    return _kernels.rowdot_serial(A, M, out, False)
+
+
+def _n_threads():
+    if numba_config.DISABLE_JIT:
+        return 1
+    import numba
+    return numba.get_num_threads()
+
+
+@contextlib.contextmanager
+def numba_threads(n):
+    """Run the block with ``n`` Numba threads (None: leave the current setting)."""
+    if n is None or numba_config.DISABLE_JIT:
+        yield
+        return
+    import numba
+    old = numba.get_num_threads()
+    numba.set_num_threads(min(int(n), numba_config.NUMBA_NUM_THREADS))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(old)
+
+
+BACKENDS = ("auto", "numba", "numpy")
+
+
+def get_ops(backend: str):
+    """The operations object for ``backend`` ("auto" = Numba unless its JIT is disabled)."""
+    if backend == "auto":
+        backend = "numpy" if numba_config.DISABLE_JIT else "numba"
+    if backend == "numba":
+        return NumbaOps()
+    if backend == "numpy":
+        return NumpyOps()
+    raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
