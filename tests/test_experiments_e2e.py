@@ -40,7 +40,7 @@ def test_every_artefact_exists(run_dir):
     for f in figures:
         assert (run_dir / f).stat().st_size > 1000, f
     assert set(metrics["stages"]) >= {"data", "preprocess", "train-multipred", "eval-multipred",
-                                      "report"}
+                                      "figures"}
     assert len(metrics["claims"]) >= 8 and "## Stage wall times" in report
 
 
@@ -50,8 +50,11 @@ def test_report_numbers_come_from_metrics(run_dir):
     metrics = json.loads((run_dir / "metrics.json").read_text())
     pooled = metrics["models"]["multipred"]["rsa"]["both"]["pooled"]
     assert f"{pooled['mean_rho']:.3f}" in report
-    auc = metrics["models"]["multipred"]["roc_2_3"]["auc"]
-    assert f"{auc:.3f}" in report
+    roc = metrics["models"]["multipred"]["roc_2_3"]
+    if roc is None:  # short paths that never meet: the report says why
+        assert metrics["models"]["multipred"]["roc_2_3_skipped"] in report
+    else:
+        assert f"{roc['auc']:.3f}" in report
 
 
 @pytest.mark.slow
@@ -69,7 +72,7 @@ def test_second_run_resumes_without_recomputing(run_dir):
                         "--out", str(run_dir)], capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     lines = [ln for ln in p.stdout.splitlines() if ln.split(":")[0] in
-             {"data", "preprocess", "report"} or ln.startswith(("train-", "eval-"))]
+             {"data", "preprocess", "figures"} or ln.startswith(("train-", "eval-"))]
     assert lines and all(": reused " in ln for ln in lines), p.stdout
 
 
@@ -81,7 +84,7 @@ def test_changed_setting_reruns_only_dependants(run_dir, tmp_path):
     shutil.copytree(run_dir, copy)
     res = reproduce("sim", "quick", copy, scale=SCALE, epochs=EPOCHS, quiet=True,
                     models=["multipred", "random"])
-    assert all(s["reused"] for s in res.stages.values() if s is not res.stages["report"])
+    assert all(s["reused"] for k, s in res.stages.items() if k != "figures")
     res = reproduce("sim", "quick", copy, scale=SCALE, epochs=EPOCHS + 1, quiet=True,
                     models=["multipred", "random"])
     st = res.stages
@@ -105,15 +108,17 @@ def test_train_and_evaluate_commands(run_dir, tmp_path):
     assert "mean rho" in p.stdout
     got = json.loads(out_json.read_text())
     assert set(got["rsa"]) == {"both", "visual", "tactile"}
-    # a data set with the wrong number of features is refused with a clear message
+    # a data set of another image size is refused with a clear message, not a traceback
     from multipred.data import Dataset
 
     ds = Dataset.load(data / "test1.npz")
     bad = tmp_path / "bad"
     bad.mkdir()
-    small = ds.subset(slice(0, 5)) if hasattr(ds, "subset") else ds[:5]
+    fields = {k: getattr(ds, k) for k in ("tactile", "poses")}
+    small = Dataset(visual=ds.visual[:, ::2, ::2], **fields, meta=dict(ds.meta))
     small.save(bad / "test1.npz")
     p = subprocess.run([sys.executable, "-m", "multipred.cli", "evaluate", "--model-dir",
                         str(model_dir), "--data", str(bad / "test1.npz")],
                        capture_output=True, text=True, timeout=600)
-    assert p.returncode == 0 or "Traceback" not in p.stderr
+    assert p.returncode == 2
+    assert "10800 features" in p.stderr and "Traceback" not in p.stderr

@@ -1,7 +1,9 @@
 """Resumable stages: each stage's artefacts live in a folder keyed by a hash of its inputs.
 
 A stage folder ``<root>/<name>-<key>/`` is complete only when its ``_done.json`` marker exists;
-the marker is written last, atomically, so an interrupted stage is never trusted. Starting a run
+the marker is written last, atomically, so an interrupted stage is never trusted (a stage
+works in ``.<name>-<key>.partial/`` and the folder is renamed into place when it is done; long
+training stages keep atomic checkpoints there and resume from them). Starting a run
 again with the same settings finds the marker and skips the stage; changing a setting changes
 the key of that stage and of every stage that depends on it (their keys include the keys of the
 stages they read), so only what depends on the change is recomputed.
@@ -89,10 +91,11 @@ class StageCache:
                 return res
         if folder.exists():  # half-written by an interrupted run: start it afresh
             shutil.rmtree(folder)
+        # the work folder of an interrupted attempt is kept: it belongs to the same key (same
+        # settings, same inputs), so a stage may resume from checkpoints it wrote atomically
+        # there; every other file in it is simply written again
         tmp = self.root / f".{name}-{key}.partial"
-        if tmp.exists():
-            shutil.rmtree(tmp)
-        tmp.mkdir(parents=True)
+        tmp.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
         summary = fn(tmp) or {}
         seconds = time.perf_counter() - t0
@@ -100,6 +103,8 @@ class StageCache:
                 "summary": summary, "depends": {d: self.results[d].key for d in depends}}
         text = json.dumps(info, sort_keys=True, indent=1, default=str)
         atomic_write(tmp / MARKER, lambda p: Path(p).write_text(text))
+        for leftover in tmp.glob("checkpoint.*"):  # finished: checkpoints are no longer needed
+            leftover.unlink()
         tmp.rename(folder)
         res = StageResult(name, key, folder, False, seconds, summary)
         self.results[name] = res

@@ -17,6 +17,10 @@ import numpy as np
 
 from multipred.experiments.profiles import Profile
 
+#: trainable models save a checkpoint every this many epochs into their stage's work folder, so
+#: that an interrupted paper-size run resumes from the last checkpoint instead of from scratch
+CHECKPOINT_EVERY = 10
+
 MODEL_NAMES = ("multipred", "jmvae-zero", "jmvae-kl", "random", "templates")
 LABELS = {"multipred": "MultiPredNet", "jmvae-zero": "JMVAE-zero", "jmvae-kl": "JMVAE-kl",
           "random": "Random", "templates": "Templates"}
@@ -51,7 +55,8 @@ class _Entry:
         return {"name": self.name, "seed": self.seed, "modalities": self.profile.modalities,
                 "latent": self.profile.latent}
 
-    def fit(self, inputs: dict) -> dict:
+    def fit(self, inputs: dict, scratch: Path | None = None) -> dict:
+        """Train on ``inputs``; ``scratch`` is a folder for resumable checkpoints."""
         return {}
 
     def save(self, folder: Path) -> None:
@@ -89,14 +94,27 @@ class MultiPredEntry(_Entry):
         return MultiPredNet(modalities=self.profile.modalities, latent=self.profile.latent,
                             seed=self.seed)
 
-    def fit(self, inputs):
+    def fit(self, inputs, scratch=None):
+        from multipred.pcn import MultiPredNet
+
         cfg = self.profile.pcn
-        self.model = self._new()
-        self.model.fit(inputs, epochs=cfg["epochs"], batch_size=cfg["batch_size"],
-                       inference_steps=cfg["inference_steps"], shuffle=cfg["shuffle"],
-                       progress=True)
-        hist = getattr(self.model, "history_", None)
-        return {"epochs": cfg["epochs"]} | ({"history": _jsonable(hist)} if hist else {})
+        ckpt = Path(scratch) / "checkpoint.npz" if scratch is not None else None
+        if ckpt is not None and ckpt.exists():  # exact resumption: causes and RNG are saved
+            self.model = MultiPredNet.load(ckpt)
+            resumed = len(self.model.history_)
+        else:
+            self.model, resumed = self._new(), 0
+        done = resumed
+        while done < cfg["epochs"]:
+            k = min(CHECKPOINT_EVERY, cfg["epochs"] - done)
+            self.model.fit(inputs, epochs=k, batch_size=cfg["batch_size"],
+                           inference_steps=cfg["inference_steps"], shuffle=cfg["shuffle"],
+                           progress=True)
+            done += k
+            if ckpt is not None and done < cfg["epochs"]:
+                self.model.save(ckpt)
+        return {"epochs": cfg["epochs"], "resumed_from_epoch": resumed,
+                "history": _jsonable(self.model.history_)}
 
     def save(self, folder):
         self.model.save(Path(folder) / "model.npz")
@@ -130,16 +148,28 @@ class JMVAEEntry(_Entry):
     def settings(self):
         return {**super().settings(), "jmvae": self.profile.jmvae}
 
-    def fit(self, inputs):
+    def fit(self, inputs, scratch=None):
         from multipred.baselines import JMVAE
 
         cfg = dict(self.profile.jmvae)
         epochs, batch = cfg.pop("epochs"), cfg.pop("batch_size")
-        self.model = JMVAE(kind=self.kind, modalities=self.profile.modalities,
-                           latent=self.profile.latent, seed=self.seed, **cfg)
-        self.model.fit(inputs, epochs=epochs, batch_size=batch, progress=True)
-        hist = getattr(self.model, "history_", None)
-        return {"epochs": epochs} | ({"history": _jsonable(hist)} if hist else {})
+        ckpt = Path(scratch) / "checkpoint.pt" if scratch is not None else None
+        if ckpt is not None and ckpt.exists():  # resumes the weights; Adam's moments restart
+            self.model = JMVAE.load(ckpt)
+            resumed = self.model.n_epochs_
+        else:
+            self.model = JMVAE(kind=self.kind, modalities=self.profile.modalities,
+                               latent=self.profile.latent, seed=self.seed, **cfg)
+            resumed = 0
+        done = resumed
+        while done < epochs:
+            k = min(CHECKPOINT_EVERY, epochs - done)
+            self.model.fit(inputs, epochs=k, batch_size=batch, progress=True)
+            done += k
+            if ckpt is not None and done < epochs:
+                self.model.save(ckpt)
+        return {"epochs": epochs, "resumed_from_epoch": resumed,
+                "history": _jsonable(self.model.history_)}
 
     def save(self, folder):
         self.model.save(Path(folder) / "model.pt")

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 import multipred
+from multipred._io import atomic_write
 from multipred.experiments.claims import check_claims
 from multipred.experiments.models import LABELS
 from multipred.experiments.paper import PHYSICAL_RSA, SIM_ROC
@@ -145,28 +146,40 @@ def render_markdown(m: dict, figures: list[tuple[str, str]]) -> str:
         lines += ["", "## Figures", ""]
         for fname, caption in figures:
             lines += [f"![{caption}]({fname})", "", f"*{caption}*", ""]
-    lines += ["", "## Stage wall times", "", "| stage | seconds | reused |", "|---|---|---|"]
+    lines += ["", "## Stage wall times", "",
+              "Seconds each stage took when it was computed; *reused* stages were read from the "
+              "stage cache by this run.", "", "| stage | seconds | reused |", "|---|---|---|"]
     for k, v in m["stages"].items():
         lines.append(f"| {k} | {v['seconds']:.1f} | {'yes' if v['reused'] else 'no'} |")
+    if m.get("total_seconds") is not None:
+        lines.append(f"| (this run, total) | {m['total_seconds']:.1f} | |")
     return "\n".join(lines) + "\n"
 
 
-def write_report(folder: Path, *, suite, profile, sets, test_names, metrics, eval_dirs, stages,
-                 seed, data) -> None:
-    """Write ``report.md``, ``metrics.json`` and ``figures/*.png`` into ``folder``."""
+def write_figures(folder: Path, metrics: dict, sets: dict, eval_dirs: dict) -> list:
+    """Draw the figures into ``folder/figures`` and list them in ``folder/figures.json``."""
     folder = Path(folder)
-    m = build_metrics(suite=suite, profile=profile, sets=sets, test_names=test_names,
-                      metrics=metrics, stages=stages, seed=seed, data=data)
     figures = []
     try:
         from multipred.experiments.figures import FigureInputs, load_eval_arrays, make_figures
 
-        fi = FigureInputs(metrics=m, sets=sets, arrays=load_eval_arrays(eval_dirs))
+        fi = FigureInputs(metrics=metrics, sets=sets, arrays=load_eval_arrays(eval_dirs))
         figures = make_figures(folder / "figures", fi)
     except ImportError as exc:  # matplotlib missing: the report still has every number
         log.warning("figures skipped: %s", exc)
-    (folder / "metrics.json").write_text(json.dumps(m, indent=1, default=_json_default))
-    (folder / "report.md").write_text(render_markdown(m, figures))
+        (folder / "figures").mkdir(exist_ok=True)
+    (folder / "figures.json").write_text(json.dumps(figures, indent=1))
+    return figures
+
+
+def write_report(out: Path, metrics: dict, figures_json: Path) -> None:
+    """Write ``out/metrics.json`` and ``out/report.md`` (atomically) from ``metrics``."""
+    out = Path(out)
+    figures = [tuple(f) for f in json.loads(Path(figures_json).read_text())]
+    text = json.dumps(metrics, indent=1, default=_json_default)
+    atomic_write(out / "metrics.json", lambda p: Path(p).write_text(text))
+    md = render_markdown(metrics, figures)
+    atomic_write(out / "report.md", lambda p: Path(p).write_text(md))
 
 
 def _json_default(o):

@@ -151,7 +151,7 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
         deps = ("data", "preprocess")
         if entry.trainable:
             def make_model(folder: Path, entry=entry):
-                summary = entry.fit(train_inputs)
+                summary = entry.fit(train_inputs, scratch=folder)
                 entry.save(folder)
                 return summary
 
@@ -176,34 +176,30 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
         r_eval = cache.run(f"eval-{name}", eval_settings, make_eval, depends=deps)
         all_metrics[name] = json.loads((r_eval.path / "metrics.json").read_text())
 
-    # 5. report ---------------------------------------------------------------------------
-    from multipred.experiments.report import write_report
+    # 5. figures (a stage: drawing is the slow part) and 6. the report itself --------------
+    from multipred.experiments.report import build_metrics, write_figures, write_report
 
-    eval_deps = tuple(f"eval-{m}" for m in models)
+    eval_dirs = {m: cache.results[f"eval-{m}"].path for m in models}
 
-    def make_report(folder: Path):
-        write_report(folder, suite=suite, profile=prof, sets=sets, test_names=test_names,
-                     metrics=all_metrics, eval_dirs={m: cache.results[f"eval-{m}"].path
-                                                     for m in models},
-                     stages=cache.results, seed=seed, data=data)
-        return {"files": len(list(folder.iterdir()))}
+    def base_metrics(stage_results):
+        return build_metrics(suite=suite, profile=prof, sets=sets, test_names=test_names,
+                             metrics=all_metrics, stages=stage_results, seed=seed, data=data)
 
-    r_rep = cache.run("report", {"version": 1, "suite": suite, "profile": prof.name},
-                      make_report, depends=("data",) + eval_deps)
-    for p in r_rep.path.iterdir():  # publish the report's files into OUT
-        if p.name.startswith("_"):
-            continue
-        dest = out / p.name
-        if p.is_dir():
-            shutil.rmtree(dest, ignore_errors=True)
-            shutil.copytree(p, dest)
-        else:
-            shutil.copy2(p, dest)
-    stages = {k: {"seconds": round(v.seconds, 3), "reused": v.reused}
-              for k, v in cache.results.items()}
-    say(f"report: {out / 'report.md'} (total {time.perf_counter() - t_start:.1f} s)")
-    metrics = json.loads((out / "metrics.json").read_text())
-    return RunResult(out=out, report=out / "report.md", metrics=metrics, stages=stages)
+    def make_figures(folder: Path):
+        captions = write_figures(folder, base_metrics(cache.results), sets, eval_dirs)
+        return {"figures": len(captions)}
+
+    r_fig = cache.run("figures", {"version": 1, "suite": suite},
+                      make_figures, depends=("data",) + tuple(f"eval-{m}" for m in models))
+    dest = out / "figures"
+    shutil.rmtree(dest, ignore_errors=True)
+    shutil.copytree(r_fig.path / "figures", dest)
+    total = time.perf_counter() - t_start
+    metrics = base_metrics(cache.results)
+    metrics["total_seconds"] = round(total, 3)
+    write_report(out, metrics, r_fig.path / "figures.json")
+    say(f"report: {out / 'report.md'} (total {total:.1f} s)")
+    return RunResult(out=out, report=out / "report.md", metrics=metrics, stages=metrics["stages"])
 
 
 def _inputs(pre, ds, prof: Profile) -> dict:

@@ -83,11 +83,12 @@ def evaluate_folder(model_dir, data, *, model: str | None = None, profile: str =
     from multipred.data import Preprocessor
     from multipred.experiments.evaluate import evaluate_model
 
-    sets = _read_sets(data)
     if model_dir is not None:
         entry, pre = load_trained(model_dir)
         prof = entry.profile
+        sets = _read_sets(data)
     else:
+        sets = _read_sets(data)
         prof = get_profile(profile)
         if "train" not in sets:
             raise ValueError(f"{data}: needs train.npz to fit the preprocessing for {model!r}")

@@ -1,0 +1,58 @@
+"""An interrupted training stage resumes from its checkpoint and ends where an uninterrupted
+one does (MultiPredNet saves its training causes and RNG state, so resumption is exact)."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from multipred.data import make_synthetic
+from multipred.experiments import models as models_mod
+from multipred.experiments.cache import StageCache
+from multipred.experiments.models import make_entry
+from multipred.experiments.profiles import QUICK
+
+
+@pytest.fixture
+def small():
+    prof = replace(QUICK, modalities={"visual": [12, 6], "tactile": [6, 3]}, latent=4,
+                   pcn={**QUICK.pcn, "epochs": 4, "max_iter": 20})
+    data, _ = make_synthetic(30, {"visual": 20, "tactile": 8}, seed=1)
+    return prof, {k: v.astype(np.float32) for k, v in data.items()}
+
+
+def test_interrupted_training_resumes_exactly(tmp_path, small, monkeypatch):
+    prof, data = small
+    monkeypatch.setattr(models_mod, "CHECKPOINT_EVERY", 1)
+    reference = make_entry("multipred", prof, 0, (1, 1, 1))
+    reference.fit(data)
+
+    from multipred.pcn import MultiPredNet
+
+    real_fit, calls = MultiPredNet.fit, []
+
+    def flaky_fit(self, *a, **k):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt("stopped mid-run")
+        return real_fit(self, *a, **k)
+
+    def stage(folder):
+        entry = make_entry("multipred", prof, 0, (1, 1, 1))
+        summary = entry.fit(data, scratch=folder)
+        entry.save(folder)
+        return {"resumed_from_epoch": summary["resumed_from_epoch"]}
+
+    monkeypatch.setattr(MultiPredNet, "fit", flaky_fit)
+    with pytest.raises(KeyboardInterrupt):
+        StageCache(tmp_path, log=None).run("train", {"a": 1}, stage)
+    monkeypatch.setattr(MultiPredNet, "fit", real_fit)
+    res = StageCache(tmp_path, log=None).run("train", {"a": 1}, stage)
+    assert res.summary["resumed_from_epoch"] == 2
+    assert not list(res.path.glob("checkpoint.*"))
+    resumed = make_entry("multipred", prof, 0, (1, 1, 1))
+    resumed.load(res.path)
+    for m in data:
+        for w_a, w_b in zip(reference.model.weights[m], resumed.model.weights[m]):
+            np.testing.assert_array_equal(w_a, w_b)
+    np.testing.assert_array_equal(reference.represent(data), resumed.represent(data))
