@@ -121,4 +121,5 @@ def test_train_and_evaluate_commands(run_dir, tmp_path):
                         str(model_dir), "--data", str(bad / "test1.npz")],
                        capture_output=True, text=True, timeout=600)
     assert p.returncode == 2
-    assert "10800 features" in p.stderr and "Traceback" not in p.stderr
+    assert "the preprocessor was fitted on (45, 80, 3)" in p.stderr
+    assert "Traceback" not in p.stderr

@@ -55,6 +55,10 @@ class _Entry:
         return {"name": self.name, "seed": self.seed, "modalities": self.profile.modalities,
                 "latent": self.profile.latent}
 
+    def eval_settings(self) -> dict:
+        """Settings of representation inference (enter the evaluation stage's key)."""
+        return {}
+
     def fit(self, inputs: dict, scratch: Path | None = None) -> dict:
         """Train on ``inputs``; ``scratch`` is a folder for resumable checkpoints."""
         return {}
@@ -87,6 +91,9 @@ class MultiPredEntry(_Entry):
 
     def settings(self):
         return {**super().settings(), "pcn": self.profile.pcn}
+
+    def eval_settings(self):
+        return {k: self.profile.pcn[k] for k in ("max_iter", "tol")}
 
     def _new(self):
         from multipred.pcn import MultiPredNet

@@ -168,11 +168,11 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
             return {"mean_rho": round(both["mean_rho"], 4),
                     "significant": round(both["fraction_significant"], 4)}
 
-        eval_settings = {"model": name, "profile": {k: v for k, v in prof.to_dict().items()
-                                                    if k in ("rsa_alpha", "pose_threshold",
-                                                             "n_thresholds", "viewcell_threshold",
-                                                             "pcn")},
-                         "suite": suite, "version": 1}
+        eval_settings = {"model": name, "inference": entry.eval_settings(), "suite": suite,
+                         "analysis": {k: getattr(prof, k) for k in
+                                      ("rsa_alpha", "pose_threshold", "n_thresholds",
+                                       "viewcell_threshold")},
+                         "version": 1}
         r_eval = cache.run(f"eval-{name}", eval_settings, make_eval, depends=deps)
         all_metrics[name] = json.loads((r_eval.path / "metrics.json").read_text())
 
