@@ -11,7 +11,11 @@ from simulation.cameras import CameraConfig
 from simulation.recorder import OdometryConfig, WhiskEyeSim
 from simulation.whiskers import WhiskerConfig
 
-__all__ = ["Arena", "AttentionConfig", "CameraConfig", "OdometryConfig", "WhiskEyeSim",
+#: version of what the simulator generates: bump it whenever a change alters the generated data,
+#: so that cached data sets (``multipred reproduce`` keys its data stage on it) are regenerated
+DATA_VERSION = 1
+
+__all__ = ["DATA_VERSION", "Arena", "AttentionConfig", "CameraConfig", "OdometryConfig", "WhiskEyeSim",
            "WhiskerConfig", "generate_suite", "get_arena", "physical_arena", "sim_arena"]
 
 

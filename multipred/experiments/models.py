@@ -90,7 +90,8 @@ class MultiPredEntry(_Entry):
     generative = True
 
     def settings(self):
-        return {**super().settings(), "pcn": self.profile.pcn}
+        train = {k: v for k, v in self.profile.pcn.items() if k not in ("max_iter", "tol")}
+        return {**super().settings(), "pcn": train}
 
     def eval_settings(self):
         return {k: self.profile.pcn[k] for k in ("max_iter", "tol")}

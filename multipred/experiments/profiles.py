@@ -84,7 +84,7 @@ QUICK = Profile(
     name="quick",
     scale=0.1,
     pcn={"epochs": 10, "batch_size": 10, "inference_steps": 20, "shuffle": True,
-         "max_iter": 200, "tol": "reference"},
+         "max_iter": 100, "tol": "reference"},
     jmvae={"epochs": 10, "batch_size": 10, "alpha": 0.1, "warmup_epochs": 2},
 )
 

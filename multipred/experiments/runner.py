@@ -103,8 +103,10 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
             raise FileNotFoundError(f"--data {data}: no such folder")
         data_settings = {"source": "files", "digest": _files_digest(data)}
     else:
+        from simulation import DATA_VERSION
+
         data_settings = {"source": "simulation", "suite": suite, "seed": seed,
-                         "scale": prof.scale}
+                         "scale": prof.scale, "simulator": DATA_VERSION}
 
     def make_data(folder: Path):
         if data is not None:
