@@ -8,13 +8,14 @@ from multipred.cli import main
 
 def run_cli(*args):
     """Run the CLI in a subprocess, as a user would; returns (code, stdout, stderr)."""
-    p = subprocess.run([sys.executable, "-m", "multipred.cli", *args], capture_output=True,
+    p = subprocess.run([sys.executable, "-m", "multipred.cli", *args], check=False,
+                       capture_output=True,
                        text=True, timeout=300)
     return p.returncode, p.stdout, p.stderr
 
 
 def test_help_lists_every_command():
-    code, out, err = run_cli("--help")
+    code, out, _ = run_cli("--help")
     assert code == 0
     for cmd in ("demo", "simulate", "train", "evaluate", "reproduce"):
         assert cmd in out
@@ -42,7 +43,7 @@ def test_each_command_explains_its_options(cmd, capsys):
 def test_bad_arguments_give_a_message_not_a_traceback(args, needle, tmp_path):
     args = [a.replace("OUTDIR", str(tmp_path / "o")).replace("MODELDIR", str(tmp_path))
             for a in args]
-    code, out, err = run_cli(*args)
+    code, _, err = run_cli(*args)
     assert code == 2
     assert needle in err
     assert "Traceback" not in err

@@ -69,7 +69,7 @@ def test_multipred_beats_the_random_control(run_dir):
 def test_second_run_resumes_without_recomputing(run_dir):
     p = subprocess.run([sys.executable, "-m", "multipred.cli", "reproduce", "--suite", "sim",
                         "--profile", "quick", "--scale", str(SCALE), "--epochs", str(EPOCHS),
-                        "--out", str(run_dir)], capture_output=True, text=True, timeout=600)
+                        "--out", str(run_dir)], check=False, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     lines = [ln for ln in p.stdout.splitlines() if ln.split(":")[0] in
              {"data", "preprocess", "figures"} or ln.startswith(("train-", "eval-"))]
@@ -98,12 +98,12 @@ def test_train_and_evaluate_commands(run_dir, tmp_path):
     model_dir = tmp_path / "mpn"
     p = subprocess.run([sys.executable, "-m", "multipred.cli", "train", "--model", "multipred",
                         "--data", str(data), "--out", str(model_dir), "--epochs", "1"],
-                       capture_output=True, text=True, timeout=600)
+                       check=False, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     out_json = tmp_path / "m.json"
     p = subprocess.run([sys.executable, "-m", "multipred.cli", "evaluate", "--model-dir",
                         str(model_dir), "--data", str(data), "--out", str(out_json)],
-                       capture_output=True, text=True, timeout=600)
+                       check=False, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     assert "mean rho" in p.stdout
     got = json.loads(out_json.read_text())
@@ -119,7 +119,7 @@ def test_train_and_evaluate_commands(run_dir, tmp_path):
     small.save(bad / "test1.npz")
     p = subprocess.run([sys.executable, "-m", "multipred.cli", "evaluate", "--model-dir",
                         str(model_dir), "--data", str(bad / "test1.npz")],
-                       capture_output=True, text=True, timeout=600)
+                       check=False, capture_output=True, text=True, timeout=600)
     assert p.returncode == 2
     assert "the preprocessor was fitted on (45, 80, 3)" in p.stderr
     assert "Traceback" not in p.stderr

@@ -31,14 +31,15 @@ def git_commit() -> str | None:
     """The commit of the multipred checkout in use, if it is a git checkout."""
     root = Path(multipred.__file__).resolve().parent.parent
     try:
-        out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
-                             text=True, timeout=10)
+        out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], check=False,
+                             capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return None
     if out.returncode != 0:
         return None
-    dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                           capture_output=True, text=True, timeout=10).stdout.strip()
+    dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
+                            "--untracked-files=no"], check=False, capture_output=True, text=True,
+                           timeout=10).stdout.strip()
     return out.stdout.strip() + ("-dirty" if dirty else "")
 
 
@@ -79,10 +80,10 @@ def render_markdown(m: dict, figures: list[tuple[str, str]]) -> str:
               f"- data: {run['data']}; sets: "
               + ", ".join(f"{k} ({v})" for k, v in m["data"].items()), ""]
     lines += ["## Place recognition: rowwise RSA", "",
-              "Spearman's rho between each sample's row of the representation RDM (1 - Pearson) "
+              ("Spearman's rho between each sample's row of the representation RDM (1 - Pearson) "
               "and of the pose RDM, pooled over all test sets; *significant* counts samples with "
               f"p < {m['settings']['rsa_alpha']} and rho > 0. The paper's figures are from its "
-              "physical data set (N = 292).", ""]
+              "physical data set (N = 292)."), ""]
     lines += ["| condition | model | mean rho | significant | paper mean rho | paper significant |",
               "|---|---|---|---|---|---|"]
     for c in CONDITIONS:
@@ -103,8 +104,8 @@ def render_markdown(m: dict, figures: list[tuple[str, str]]) -> str:
     gen = {k: v for k, v in models.items() if v.get("reconstruction")}
     if gen:
         lines += ["", "## Reconstruction under sensor drop-out", "",
-                  "Mean squared error of each modality rebuilt from the joint representation, "
-                  "all test sets together (inputs in the models' scaled units).", "",
+                  ("Mean squared error of each modality rebuilt from the joint representation, "
+                  "all test sets together (inputs in the models' scaled units)."), "",
                   "| condition | model | visual MSE | tactile MSE |", "|---|---|---|---|"]
         for c in CONDITIONS:
             for name, mm in gen.items():
@@ -132,8 +133,8 @@ def render_markdown(m: dict, figures: list[tuple[str, str]]) -> str:
     vc_models = {k: v["viewcells"] for k, v in models.items() if v.get("viewcells")}
     if vc_models:
         lines += ["", "## View-cell memory over the test sets in sequence", "",
-                  "| model | threshold | cells | re-localisations | loop-closure quality | "
-                  "closures between sets (query->cell: events) |", "|---|---|---|---|---|---|"]
+                  ("| model | threshold | cells | re-localisations | loop-closure quality | "
+                  "closures between sets (query->cell: events) |"), "|---|---|---|---|---|---|"]
         for name, v in vc_models.items():
             cl = ", ".join(f"{k}: {n}" for k, n in sorted(v["closures"].items())) or "none"
             lines.append(f"| {LABELS.get(name, name)} | {_fmt(v['threshold'])} | {v['n_cells']} | "
@@ -147,8 +148,8 @@ def render_markdown(m: dict, figures: list[tuple[str, str]]) -> str:
         for fname, caption in figures:
             lines += [f"![{caption}]({fname})", "", f"*{caption}*", ""]
     lines += ["", "## Stage wall times", "",
-              "Seconds each stage took when it was computed; *reused* stages were read from the "
-              "stage cache by this run.", "", "| stage | seconds | reused |", "|---|---|---|"]
+              ("Seconds each stage took when it was computed; *reused* stages were read from the "
+              "stage cache by this run."), "", "| stage | seconds | reused |", "|---|---|---|"]
     for k, v in m["stages"].items():
         lines.append(f"| {k} | {v['seconds']:.1f} | {'yes' if v['reused'] else 'no'} |")
     if m.get("total_seconds") is not None:

@@ -107,7 +107,7 @@ def notebook_run(out=None, *, suite: str = "sim", scale: float | None = None,
 
     if out is None:
         out = os.environ.get("MULTIPRED_NOTEBOOK_RUN") or (Path.cwd().parent / "runs" / "notebooks")
-    scale = float(os.environ.get("MULTIPRED_NOTEBOOK_SCALE", 0.05)) if scale is None else scale
-    epochs = int(os.environ.get("MULTIPRED_NOTEBOOK_EPOCHS", 4)) if epochs is None else epochs
+    scale = float(os.environ.get("MULTIPRED_NOTEBOOK_SCALE", "0.05")) if scale is None else scale
+    epochs = int(os.environ.get("MULTIPRED_NOTEBOOK_EPOCHS", "4")) if epochs is None else epochs
     reproduce(suite, "quick", out, scale=scale, epochs=epochs, quiet=quiet)
     return RunResults(out)
