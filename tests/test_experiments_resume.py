@@ -56,3 +56,34 @@ def test_interrupted_training_resumes_exactly(tmp_path, small, monkeypatch):
         for w_a, w_b in zip(reference.model.weights[m], resumed.model.weights[m]):
             np.testing.assert_array_equal(w_a, w_b)
     np.testing.assert_array_equal(reference.represent(data), resumed.represent(data))
+
+
+def test_interrupted_jmvae_training_resumes_from_its_checkpoint(tmp_path, small, monkeypatch):
+    pytest.importorskip("torch")
+    from multipred.baselines import JMVAE
+
+    prof, data = small
+    prof = replace(prof, jmvae={"epochs": 3, "batch_size": 10, "alpha": 0.1,
+                                "warmup_epochs": 1})
+    monkeypatch.setattr(models_mod, "CHECKPOINT_EVERY", 1)
+    real_fit, calls = JMVAE.fit, []
+
+    def flaky_fit(self, *a, **k):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt("stopped mid-run")
+        return real_fit(self, *a, **k)
+
+    def stage(folder):
+        entry = make_entry("jmvae-kl", prof, 0, (1, 1, 1))
+        summary = entry.fit(data, scratch=folder)
+        entry.save(folder)
+        return {"resumed_from_epoch": summary["resumed_from_epoch"],
+                "epochs": entry.model.n_epochs_}
+
+    monkeypatch.setattr(JMVAE, "fit", flaky_fit)
+    with pytest.raises(KeyboardInterrupt):
+        StageCache(tmp_path, log=None).run("train", {"a": 1}, stage)
+    monkeypatch.setattr(JMVAE, "fit", real_fit)
+    res = StageCache(tmp_path, log=None).run("train", {"a": 1}, stage)
+    assert res.summary == {"resumed_from_epoch": 2, "epochs": 3}

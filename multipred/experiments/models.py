@@ -63,6 +63,26 @@ class _Entry:
         """Train on ``inputs``; ``scratch`` is a folder for resumable checkpoints."""
         return {}
 
+    def _fit_resumable(self, scratch, filename, *, new, load, epochs_done, fit_chunk,
+                       epochs: int) -> dict:
+        """Train ``epochs`` epochs in chunks of :data:`CHECKPOINT_EVERY`, saving a checkpoint
+        into ``scratch`` after each chunk and starting from one if it is there."""
+        ckpt = Path(scratch) / filename if scratch is not None else None
+        if ckpt is not None and ckpt.exists():
+            self.model = load(ckpt)
+            resumed = epochs_done(self.model)
+        else:
+            self.model, resumed = new(), 0
+        done = resumed
+        while done < epochs:
+            k = min(CHECKPOINT_EVERY, epochs - done)
+            fit_chunk(k)
+            done += k
+            if ckpt is not None and done < epochs:
+                self.model.save(ckpt)
+        return {"epochs": epochs, "resumed_from_epoch": resumed,
+                "history": _jsonable(self.model.history_)}
+
     def save(self, folder: Path) -> None:
         pass
 
@@ -106,23 +126,13 @@ class MultiPredEntry(_Entry):
         from multipred.pcn import MultiPredNet
 
         cfg = self.profile.pcn
-        ckpt = Path(scratch) / "checkpoint.npz" if scratch is not None else None
-        if ckpt is not None and ckpt.exists():  # exact resumption: causes and RNG are saved
-            self.model = MultiPredNet.load(ckpt)
-            resumed = len(self.model.history_)
-        else:
-            self.model, resumed = self._new(), 0
-        done = resumed
-        while done < cfg["epochs"]:
-            k = min(CHECKPOINT_EVERY, cfg["epochs"] - done)
-            self.model.fit(inputs, epochs=k, batch_size=cfg["batch_size"],
-                           inference_steps=cfg["inference_steps"], shuffle=cfg["shuffle"],
-                           progress=True)
-            done += k
-            if ckpt is not None and done < cfg["epochs"]:
-                self.model.save(ckpt)
-        return {"epochs": cfg["epochs"], "resumed_from_epoch": resumed,
-                "history": _jsonable(self.model.history_)}
+        # exact resumption: the checkpoint holds the training causes and the random state
+        return self._fit_resumable(
+            scratch, "checkpoint.npz", new=self._new, load=MultiPredNet.load,
+            epochs_done=lambda m: len(m.history_), epochs=cfg["epochs"],
+            fit_chunk=lambda k: self.model.fit(
+                inputs, epochs=k, batch_size=cfg["batch_size"],
+                inference_steps=cfg["inference_steps"], shuffle=cfg["shuffle"], progress=True))
 
     def save(self, folder):
         self.model.save(Path(folder) / "model.npz")
@@ -161,23 +171,14 @@ class JMVAEEntry(_Entry):
 
         cfg = dict(self.profile.jmvae)
         epochs, batch = cfg.pop("epochs"), cfg.pop("batch_size")
-        ckpt = Path(scratch) / "checkpoint.pt" if scratch is not None else None
-        if ckpt is not None and ckpt.exists():  # resumes the weights; Adam's moments restart
-            self.model = JMVAE.load(ckpt)
-            resumed = self.model.n_epochs_
-        else:
-            self.model = JMVAE(kind=self.kind, modalities=self.profile.modalities,
-                               latent=self.profile.latent, seed=self.seed, **cfg)
-            resumed = 0
-        done = resumed
-        while done < epochs:
-            k = min(CHECKPOINT_EVERY, epochs - done)
-            self.model.fit(inputs, epochs=k, batch_size=batch, progress=True)
-            done += k
-            if ckpt is not None and done < epochs:
-                self.model.save(ckpt)
-        return {"epochs": epochs, "resumed_from_epoch": resumed,
-                "history": _jsonable(self.model.history_)}
+        # the checkpoint resumes the weights; Adam's moment estimates restart
+        return self._fit_resumable(
+            scratch, "checkpoint.pt",
+            new=lambda: JMVAE(kind=self.kind, modalities=self.profile.modalities,
+                              latent=self.profile.latent, seed=self.seed, **cfg),
+            load=JMVAE.load, epochs_done=lambda m: m.n_epochs_, epochs=epochs,
+            fit_chunk=lambda k: self.model.fit(inputs, epochs=k, batch_size=batch,
+                                               progress=True))
 
     def save(self, folder):
         self.model.save(Path(folder) / "model.pt")
