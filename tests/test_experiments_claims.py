@@ -106,3 +106,13 @@ def test_profiles():
     assert QUICK.pcn["epochs"] != 2  # the original is untouched
     with pytest.raises(ValueError, match="unknown profile 'slow'"):
         get_profile("slow")
+
+
+def test_history_columns_flattens_both_history_layouts():
+    from multipred.experiments.models import history_columns
+
+    pcn = [{"epoch": 1, "energy": 2.0, "mse": {"visual": [0.1, 0.2]}},
+           {"epoch": 2, "energy": 1.5, "mse": {"visual": [0.05, 0.1]}}]
+    assert history_columns(pcn) == {"energy": [2.0, 1.5], "mse/visual/0": [0.1, 0.05],
+                                    "mse/visual/1": [0.2, 0.1]}
+    assert history_columns({"loss": [3.0, 2.0]}) == {"loss": [3.0, 2.0]}

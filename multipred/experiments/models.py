@@ -81,7 +81,7 @@ class _Entry:
             if ckpt is not None and done < epochs:
                 self.model.save(ckpt)
         return {"epochs": epochs, "resumed_from_epoch": resumed,
-                "history": _jsonable(self.model.history_)}
+                "history": history_columns(self.model.history_)}
 
     def save(self, folder: Path) -> None:
         pass
@@ -240,6 +240,32 @@ def make_entry(name: str, profile: Profile, seed: int, image_shape) -> _Entry:
     if name == "templates":
         return TemplateEntry(profile, seed, image_shape)
     raise ValueError(f"unknown model {name!r}; choose from {list(MODEL_NAMES)}")
+
+
+def history_columns(history) -> dict:
+    """A model's training history as ``{quantity: [one value per epoch]}``.
+
+    MultiPredNet keeps a list of per-epoch dicts (nested dicts, e.g. per-layer errors, become
+    ``"mse/visual/0"``-style keys); JMVAE keeps a dict of lists already.
+    """
+    if isinstance(history, dict):
+        return _jsonable(history)
+    cols: dict = {}
+
+    def put(prefix, value, row):
+        if isinstance(value, dict):
+            for k, v in value.items():
+                put(f"{prefix}/{k}" if prefix else str(k), v, row)
+        elif isinstance(value, (list, tuple)):
+            for k, v in enumerate(value):
+                put(f"{prefix}/{k}", v, row)
+        else:
+            cols.setdefault(prefix, [None] * row).append(value)
+
+    for row, entry in enumerate(history):
+        put("", entry, row)
+    cols.pop("epoch", None)
+    return _jsonable(cols)
 
 
 def _jsonable(obj):
