@@ -105,7 +105,8 @@ def check_claims(models: dict, suite: str, alpha: float) -> dict:
                                                          ("test1", "test5"))}
         put("sim_loop_closures", all(v > 0 for v in pairs.values()),
             ", ".join(f"{k}: {v} events" for k, v in pairs.items())
-            + f"; quality {vc.get('loop_closure_quality')}")
+            + "; loop-closure quality " + ("n/a" if vc.get("loop_closure_quality") is None
+                                           else f"{100 * vc['loop_closure_quality']:.1f} %"))
     roc = models[PCN].get("roc_2_3")
     if roc is None:
         put("sim_roc", None, "no ROC result")

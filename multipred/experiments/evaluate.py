@@ -99,6 +99,10 @@ def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str
     return metrics, arrays
 
 
+#: without a ROC (and no threshold in the profile), the view-cell threshold is the distance that
+#: this fraction of all pairs of test samples falls below
+VIEWCELL_QUANTILE = 0.05
+
 ROC_FIELDS = ("thresholds", "tp", "fp", "fn", "tn", "candidate", "candidate_distance",
               "candidate_pose_distance", "has_match")
 VIEWCELL_FIELDS = ("cell", "is_relocalisation", "matched_cell", "matched_pose", "distance",
@@ -130,28 +134,34 @@ def _sim_place_recognition(entry, tests, poses, profile, arrays) -> dict:
             arrays["roc/distances"] = np.asarray(d23, np.float32)
             arrays["roc/pose_distances"] = np.asarray(
                 pose_distance(poses["test2"], poses["test3"]), np.float32)
-    threshold = profile.viewcell_threshold
-    if threshold is None:
-        threshold = (out.get("roc_2_3") or {}).get("best_threshold") or 0.3
     pose = np.concatenate([poses[s] for s in names])
     starts = np.cumsum([0] + [len(poses[s]) for s in names])[:-1]
     z_all = [arrays.get(f"z/{s}/both") for s in names]
     if all(z is not None for z in z_all):
-        mem = ViewCellMemory(threshold=float(threshold), metric="correlation",
-                             pose_threshold=profile.pose_threshold)
-        res = mem.run(np.concatenate(z_all), pose)
+        from multipred.analysis import representation_rdm
+
+        x, metric = np.concatenate(z_all), "correlation"
+        d_all = representation_rdm(x)
     else:  # a model that only gives distances: the memory reads the within-sequence matrix
         everything = {m: np.concatenate([tests[s][m] for s in names]) for m in tests[names[0]]}
         d_all = entry.distances(everything, everything, tags=("all", "all"))
-        mem = ViewCellMemory(threshold=float(threshold), metric="precomputed",
-                             pose_threshold=profile.pose_threshold)
-        res = mem.run(d_all, pose)
+        x, metric = d_all, "precomputed"
+    threshold, source = profile.viewcell_threshold, "profile"
+    if threshold is None and out.get("roc_2_3"):
+        threshold, source = out["roc_2_3"]["best_threshold"], "roc"
+    if threshold is None:  # no ROC: the distance that 5 % of all sample pairs fall below
+        off = d_all[~np.eye(len(d_all), dtype=bool)]
+        threshold, source = float(np.quantile(off, VIEWCELL_QUANTILE)), "quantile"
+    mem = ViewCellMemory(threshold=max(float(threshold), 1e-12), metric=metric,
+                         pose_threshold=profile.pose_threshold)
+    res = mem.run(x, pose)
     for f in VIEWCELL_FIELDS:
         arrays[f"viewcell/{f}"] = np.asarray(getattr(res, f))
     arrays["viewcell/set_starts"] = starts
     closures = res.cross_set_relocalisations(starts)
     out["viewcells"] = {
         "threshold": float(threshold),
+        "threshold_source": source,
         "n_cells": int(res.n_cells),
         "n_relocalisations": int(np.count_nonzero(res.is_relocalisation)),
         "loop_closure_quality": _num(res.loop_closure_quality()),

@@ -127,17 +127,21 @@ def render_markdown(m: dict, figures: list[tuple[str, str]]) -> str:
         lines.append(f"| paper (MultiPredNet) | {p['auc']} | {p['best_threshold']} | "
                      f"{_pct(p['precision'])} | {_pct(p['recall'])} | {_pct(p['f1'])} | - | - |")
     skipped = {k: v["roc_2_3_skipped"] for k, v in models.items() if v.get("roc_2_3_skipped")}
-    if skipped:
-        lines += ["", "ROC between test sets 2 and 3 not computed for: "
-                  + "; ".join(f"{LABELS.get(k, k)} ({why})" for k, why in skipped.items())]
+    for why in dict.fromkeys(skipped.values()):  # one line per distinct reason
+        who = ", ".join(LABELS.get(k, k) for k, w in skipped.items() if w == why)
+        lines += ["", f"ROC between test sets 2 and 3 not computed for {who}: {why}"]
     vc_models = {k: v["viewcells"] for k, v in models.items() if v.get("viewcells")}
     if vc_models:
         lines += ["", "## View-cell memory over the test sets in sequence", "",
-                  ("| model | threshold | cells | re-localisations | loop-closure quality | "
+                  ("The novelty threshold is the ROC's best threshold of the same model when "
+                   "there is one (source *roc*), else the distance that 5 % of all pairs of test "
+                   "samples fall below (source *quantile*)."), "",
+                  ("| model | threshold (source) | cells | re-localisations | loop-closure quality | "
                   "closures between sets (query->cell: events) |"), "|---|---|---|---|---|---|"]
         for name, v in vc_models.items():
             cl = ", ".join(f"{k}: {n}" for k, n in sorted(v["closures"].items())) or "none"
-            lines.append(f"| {LABELS.get(name, name)} | {_fmt(v['threshold'])} | {v['n_cells']} | "
+            lines.append(f"| {LABELS.get(name, name)} | {_fmt(v['threshold'])} "
+                         f"({v.get('threshold_source', '-')}) | {v['n_cells']} | "
                          f"{v['n_relocalisations']} | {_pct(v['loop_closure_quality'])} | {cl} |")
     lines += ["", "## The paper's claims", "", "| claim | reproduced | evidence |", "|---|---|---|"]
     word = {True: "yes", False: "**no**", None: "not tested"}
