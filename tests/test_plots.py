@@ -90,6 +90,13 @@ def test_plot_contents(analysed):
     fig = mp.plot_cumulative_significant(res)
     y = fig.axes[0].get_lines()[0].get_ydata()
     assert y[-1] == res["model"].significant.sum()
+    poses, vc = analysed["poses"], analysed["vc"]
+    fig = mp.plot_relocalisation_quiver(poses, vc, set_starts=[0, 30, 60],
+                                        labels=["train", "a", "b"])
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert legend == ["train", "a", "b", "re-localisation"]
+    with pytest.raises(ValueError, match="labels names 2 sets"):
+        mp.plot_relocalisation_quiver(poses, vc, set_starts=[0, 30, 60], labels=["a", "b"])
     fig, ax = plt.subplots()
     try:
         assert mp.plot_gmean(roc, ax=ax) is fig  # drawing into given axes

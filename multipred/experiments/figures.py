@@ -105,9 +105,9 @@ def fig_trajectories(fi: FigureInputs):
     poses = np.concatenate([np.asarray(fi.sets[s].poses) for s in names])
     starts = np.cumsum([0] + [len(fi.sets[s]) for s in names])[:-1]
     fig = plots.plot_relocalisation_quiver(poses, None, set_starts=starts,
-                                           colors=["0.6"] + SET_COLOURS[:len(fi.tests)])
-    fig.axes[0].set_title("training set (grey) and test sets " + ", ".join(
-        f"{t} ({c})" for t, c in zip(fi.tests, SET_COLOURS)))
+                                           colors=["0.6"] + SET_COLOURS[:len(fi.tests)],
+                                           labels=names)
+    fig.axes[0].set_title("head poses of the training and test sets")
     return fig, "Head poses of the training and test sets (paper figures 2 and 3)"
 
 
@@ -235,7 +235,8 @@ def fig_viewcells(fi: FigureInputs, model: str = "multipred"):
     starts = arr["viewcell/set_starts"]
     fig = _figure((10, 10))
     axes = fig.subplots(2, 1)
-    plots.plot_relocalisation_quiver(res.poses, res, set_starts=starts, ax=axes[0])
+    plots.plot_relocalisation_quiver(res.poses, res, set_starts=starts, ax=axes[0],
+                                     labels=fi.tests)
     plots.plot_viewcell_index(res, set_starts=starts, ax=axes[1])
     return fig, (f"{LABELS.get(model, model)} view-cell memory over the test sets in sequence: "
                  "poses with re-localisations starred, and each sample's view-cell index "

@@ -191,7 +191,7 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
         captions = write_figures(folder, base_metrics(cache.results), sets, eval_dirs)
         return {"figures": len(captions)}
 
-    r_fig = cache.run("figures", {"version": 1, "suite": suite},
+    r_fig = cache.run("figures", {"version": 2, "suite": suite},
                       make_figures, depends=("data",) + tuple(f"eval-{m}" for m in models))
     dest = out / "figures"
     shutil.rmtree(dest, ignore_errors=True)

@@ -65,7 +65,7 @@ def plot_viewcell_index(result, *, set_starts=None, colors=None, ax=None):
 
 
 def plot_relocalisation_quiver(poses, result=None, *, set_starts=None, colors=None, ax=None,
-                               arrow_length: float = 0.1):
+                               arrow_length: float = 0.1, labels=None):
     """Quiver plot of head poses coloured by set, re-localisation samples starred (fig 12 top).
 
     Parameters
@@ -79,6 +79,8 @@ def plot_relocalisation_quiver(poses, result=None, *, set_starts=None, colors=No
     ax : matplotlib Axes, optional
     arrow_length : float
         Length of the heading arrows in pose units.
+    labels : sequence of str, optional
+        Legend name of each set (default ``"set 1"``, ``"set 2"``, ...).
 
     Returns
     -------
@@ -90,13 +92,16 @@ def plot_relocalisation_quiver(poses, result=None, *, set_starts=None, colors=No
     n = P.shape[0]
     starts = check_set_starts(set_starts, n)
     cols = colour_list(colors, starts.size, SET_COLOURS)
+    names = [f"set {k + 1}" for k in range(starts.size)] if labels is None else list(labels)
+    if len(names) != starts.size:
+        raise ValueError(f"labels names {len(names)} sets, set_starts has {starts.size}")
     fig, ax = figure_and_axes(ax, (6.0, 6.0))
     bounds = np.append(starts, n)
     for k in range(starts.size):
         s = slice(bounds[k], bounds[k + 1])
         ax.quiver(P[s, 0], P[s, 1], arrow_length * np.cos(P[s, 2]),
                   arrow_length * np.sin(P[s, 2]), color=cols[k], angles="xy",
-                  scale_units="xy", scale=1.0, width=0.003, label=f"set {k + 1}")
+                  scale_units="xy", scale=1.0, width=0.003, label=names[k])
     if result is not None:
         _, reloc, _ = _result_arrays(result)
         if reloc.size != n:
