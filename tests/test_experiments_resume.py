@@ -21,15 +21,11 @@ def small():
     return prof, {k: v.astype(np.float32) for k, v in data.items()}
 
 
-def test_interrupted_training_resumes_exactly(tmp_path, small, monkeypatch):
-    prof, data = small
+def _interrupt_then_resume(tmp_path, monkeypatch, model_cls, name, prof, data):
+    """Train ``name`` as a cached stage with a checkpoint every epoch; the first attempt is
+    interrupted at the third ``fit`` chunk, the second must resume. Returns the stage result."""
     monkeypatch.setattr(models_mod, "CHECKPOINT_EVERY", 1)
-    reference = make_entry("multipred", prof, 0, (1, 1, 1))
-    reference.fit(data)
-
-    from multipred.pcn import MultiPredNet
-
-    real_fit, calls = MultiPredNet.fit, []
+    real_fit, calls = model_cls.fit, []
 
     def flaky_fit(self, *a, **k):
         calls.append(1)
@@ -38,17 +34,29 @@ def test_interrupted_training_resumes_exactly(tmp_path, small, monkeypatch):
         return real_fit(self, *a, **k)
 
     def stage(folder):
-        entry = make_entry("multipred", prof, 0, (1, 1, 1))
+        entry = make_entry(name, prof, 0, (1, 1, 1))
         summary = entry.fit(data, scratch=folder)
         entry.save(folder)
-        return {"resumed_from_epoch": summary["resumed_from_epoch"]}
+        return {"resumed_from_epoch": summary["resumed_from_epoch"],
+                "epochs": summary["epochs"]}
 
-    monkeypatch.setattr(MultiPredNet, "fit", flaky_fit)
+    monkeypatch.setattr(model_cls, "fit", flaky_fit)
     with pytest.raises(KeyboardInterrupt):
         StageCache(tmp_path, log=None).run("train", {"a": 1}, stage)
-    monkeypatch.setattr(MultiPredNet, "fit", real_fit)
-    res = StageCache(tmp_path, log=None).run("train", {"a": 1}, stage)
-    assert res.summary["resumed_from_epoch"] == 2
+    monkeypatch.setattr(model_cls, "fit", real_fit)
+    return StageCache(tmp_path, log=None).run("train", {"a": 1}, stage)
+
+
+def test_interrupted_training_resumes_exactly(tmp_path, small, monkeypatch):
+    from multipred.pcn import MultiPredNet
+
+    prof, data = small
+    monkeypatch.setattr(models_mod, "CHECKPOINT_EVERY", 1)
+    reference = make_entry("multipred", prof, 0, (1, 1, 1))
+    reference.fit(data)
+
+    res = _interrupt_then_resume(tmp_path, monkeypatch, MultiPredNet, "multipred", prof, data)
+    assert res.summary == {"resumed_from_epoch": 2, "epochs": 4}
     assert not list(res.path.glob("checkpoint.*"))
     resumed = make_entry("multipred", prof, 0, (1, 1, 1))
     resumed.load(res.path)
@@ -65,25 +73,8 @@ def test_interrupted_jmvae_training_resumes_from_its_checkpoint(tmp_path, small,
     prof, data = small
     prof = replace(prof, jmvae={"epochs": 3, "batch_size": 10, "alpha": 0.1,
                                 "warmup_epochs": 1})
-    monkeypatch.setattr(models_mod, "CHECKPOINT_EVERY", 1)
-    real_fit, calls = JMVAE.fit, []
-
-    def flaky_fit(self, *a, **k):
-        calls.append(1)
-        if len(calls) == 3:
-            raise KeyboardInterrupt("stopped mid-run")
-        return real_fit(self, *a, **k)
-
-    def stage(folder):
-        entry = make_entry("jmvae-kl", prof, 0, (1, 1, 1))
-        summary = entry.fit(data, scratch=folder)
-        entry.save(folder)
-        return {"resumed_from_epoch": summary["resumed_from_epoch"],
-                "epochs": entry.model.n_epochs_}
-
-    monkeypatch.setattr(JMVAE, "fit", flaky_fit)
-    with pytest.raises(KeyboardInterrupt):
-        StageCache(tmp_path, log=None).run("train", {"a": 1}, stage)
-    monkeypatch.setattr(JMVAE, "fit", real_fit)
-    res = StageCache(tmp_path, log=None).run("train", {"a": 1}, stage)
+    res = _interrupt_then_resume(tmp_path, monkeypatch, JMVAE, "jmvae-kl", prof, data)
     assert res.summary == {"resumed_from_epoch": 2, "epochs": 3}
+    resumed = make_entry("jmvae-kl", prof, 0, (1, 1, 1))
+    resumed.load(res.path)
+    assert resumed.model.n_epochs_ == 3

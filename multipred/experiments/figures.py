@@ -190,18 +190,27 @@ def fig_reconstruction_traces(fi: FigureInputs):
     return fig, "Per-sample error of the missing modality rebuilt from the other (paper figure 9)"
 
 
+def _reconstructions(fi: FigureInputs, modality: str):
+    """The first test set's name and, per generative model and drop-out condition, its
+    reconstructions of ``modality`` (``None`` when no model reconstructs)."""
+    if not fi.generative:
+        return None
+    first = fi.tests[0]
+    recs = {f"{LABELS.get(m, m)} ({c} only)": fi.arrays[m][f"recon/{first}/{c}/{modality}"]
+            for m in fi.generative for c in ("visual", "tactile")}
+    return first, recs
+
+
 def fig_reconstruction_images(fi: FigureInputs):
     """Example images and their reconstructions under drop-out (figure 10)."""
     from multipred import plots
 
-    gen = fi.generative
-    if not gen:
+    found = _reconstructions(fi, "visual")
+    if found is None:
         return None
-    first = fi.tests[0]
-    k = fi.arrays[gen[0]][f"recon/{first}/tactile/visual"].shape[0]
+    first, recs = found
+    k = next(iter(recs.values())).shape[0]
     truth = np.asarray(fi.sets[first].visual[:k])
-    recs = {f"{LABELS.get(m, m)} ({c} only)": fi.arrays[m][f"recon/{first}/{c}/visual"]
-            for m in gen for c in ("visual", "tactile")}
     fig = plots.plot_image_reconstructions(truth, recs, sample_ids=list(range(k)),
                                            image_shape=truth.shape[1:])
     return fig, (f"The first images of {first} and their reconstructions from vision only and "
@@ -212,13 +221,11 @@ def fig_reconstruction_tactile(fi: FigureInputs):
     """Example tactile vectors and their reconstructions under drop-out (figure 11)."""
     from multipred import plots
 
-    gen = fi.generative
-    if not gen:
+    found = _reconstructions(fi, "tactile")
+    if found is None:
         return None
-    first = fi.tests[0]
-    truth = fi.arrays[gen[0]][f"input/{first}/tactile"]
-    recs = {f"{LABELS.get(m, m)} ({c} only)": fi.arrays[m][f"recon/{first}/{c}/tactile"]
-            for m in gen for c in ("visual", "tactile")}
+    first, recs = found
+    truth = fi.arrays[fi.generative[0]][f"input/{first}/tactile"]
     fig = plots.plot_tactile_reconstructions(truth, recs, sample_ids=list(range(len(truth))))
     return fig, (f"The first tactile vectors of {first} (min-max scaled, as the models see "
                  "them) and their reconstructions (paper figure 11)")
