@@ -60,6 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``multipred`` console script; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    args._argv = list(sys.argv[1:] if argv is None else argv)  # for the report's provenance
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s")
     if args.command is None:

@@ -52,3 +52,13 @@ def test_bad_arguments_give_a_message_not_a_traceback(args, needle, tmp_path):
 def test_no_command_prints_help(capsys):
     assert main([]) == 2
     assert "COMMAND" in capsys.readouterr().out
+
+
+def test_reproduce_records_its_command_line(monkeypatch, tmp_path):
+    from multipred.experiments import runner
+
+    seen = {}
+    monkeypatch.setattr(runner, "reproduce", lambda *a, **k: seen.update(k))
+    out = tmp_path / "a b"
+    assert main(["reproduce", "--profile", "quick", "--out", str(out), "--quiet"]) == 0
+    assert seen["command"] == f"multipred reproduce --profile quick --out '{out}' --quiet"

@@ -86,11 +86,16 @@ def test_every_number_in_the_report_is_in_the_metrics():
          "test_sets": ["test1", "test2"], "models": models,
          "paper": {"physical_rsa": {}, "sim_roc": {}},
          "claims": check_claims(models, "physical", 0.001),
-         "stages": {"data": {"seconds": 1.25, "reused": False}}}
+         "stages": {"data": {"seconds": 1.25, "reused": False},
+                    "train-multipred": {"seconds": 30.5, "reused": False,
+                                        "resumed_from_epoch": 100,
+                                        "train_seconds_all_attempts": 61.75}}}
     from multipred.experiments.paper import PHYSICAL_RSA, SIM_ROC
 
     m["paper"] = {"physical_rsa": PHYSICAL_RSA, "sim_roc": SIM_ROC}
     text = render_markdown(m, [])
+    assert ("| train-multipred | 30.5 | no | resumed from epoch 100; training over all attempts "
+            "61.8 s |") in text
     flat = repr(m)
     candidates = [float(x) for x in re.findall(r"-?\d+\.?\d*(?:e-?\d+)?", flat)]
     for num in re.findall(r"(?<![\w.])\d+\.\d+", text):
@@ -116,3 +121,19 @@ def test_history_columns_flattens_both_history_layouts():
     assert history_columns(pcn) == {"energy": [2.0, 1.5], "mse/visual/0": [0.1, 0.05],
                                     "mse/visual/1": [0.2, 0.1]}
     assert history_columns({"loss": [3.0, 2.0]}) == {"loss": [3.0, 2.0]}
+
+
+def test_stage_times_record_a_resumed_training_stage():
+    from multipred.experiments.cache import StageResult
+    from multipred.experiments.report import _stage_times
+
+    fresh = StageResult("train-x", "k", None, False, 2.0, {"resumed_from_epoch": 0,
+                                                           "train_seconds": 2.0})
+    assert _stage_times(fresh) == {"seconds": 2.0, "reused": False}
+    resumed = StageResult("train-x", "k", None, True, 2.0, {"resumed_from_epoch": 10,
+                                                            "train_seconds": 5.5})
+    assert _stage_times(resumed) == {"seconds": 2.0, "reused": True, "resumed_from_epoch": 10,
+                                     "train_seconds_all_attempts": 5.5}
+    unknown = StageResult("train-x", "k", None, False, 2.0, {"resumed_from_epoch": 10,
+                                                             "train_seconds": None})
+    assert "train_seconds_all_attempts" not in _stage_times(unknown)

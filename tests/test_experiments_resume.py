@@ -1,6 +1,7 @@
 """An interrupted training stage resumes from its checkpoint and ends where an uninterrupted
 one does (MultiPredNet saves its training causes and RNG state, so resumption is exact)."""
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -38,13 +39,19 @@ def _interrupt_then_resume(tmp_path, monkeypatch, model_cls, name, prof, data):
         summary = entry.fit(data, scratch=folder)
         entry.save(folder)
         return {"resumed_from_epoch": summary["resumed_from_epoch"],
-                "epochs": summary["epochs"]}
+                "epochs": summary["epochs"], "train_seconds": summary["train_seconds"]}
 
     monkeypatch.setattr(model_cls, "fit", flaky_fit)
     with pytest.raises(KeyboardInterrupt):
         StageCache(tmp_path, log=None).run("train", {"a": 1}, stage)
+    # the interrupted attempt left its checkpoint and the seconds spent on its two epochs
+    (record,) = tmp_path.glob(".train-*.partial/checkpoint.*.json")
+    first = json.loads(record.read_text())
+    assert first["epochs"] == 2 and first["seconds"] > 0
     monkeypatch.setattr(model_cls, "fit", real_fit)
-    return StageCache(tmp_path, log=None).run("train", {"a": 1}, stage)
+    res = StageCache(tmp_path, log=None).run("train", {"a": 1}, stage)
+    assert res.summary.pop("train_seconds") > first["seconds"]  # both attempts counted
+    return res
 
 
 def test_interrupted_training_resumes_exactly(tmp_path, small, monkeypatch):

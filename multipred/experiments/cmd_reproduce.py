@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import shlex
+
 from multipred.experiments.models import MODEL_NAMES
 from multipred.experiments.profiles import PROFILES, SUITES
 
@@ -43,7 +45,8 @@ def run(args) -> int:
     if args.epochs is not None and args.epochs < 1:
         raise ValueError(f"--epochs must be >= 1, got {args.epochs}")
     res = reproduce(args.suite, args.profile, args.out, seed=args.seed, data=args.data,
-                    models=args.models, scale=args.scale, epochs=args.epochs, quiet=args.quiet)
+                    models=args.models, scale=args.scale, epochs=args.epochs, quiet=args.quiet,
+                    command=shlex.join(["multipred", *getattr(args, "_argv", ["reproduce"])]))
     if not args.quiet:
         claims = res.metrics["claims"].values()
         ok = sum(c["reproduced"] is True for c in claims)

@@ -10,11 +10,13 @@ modality dict of preprocessed arrays; drop-out is a dict without the missing mod
 from __future__ import annotations
 
 import json
+import time
 import zlib
 from pathlib import Path
 
 import numpy as np
 
+from multipred._io import atomic_write
 from multipred.experiments.profiles import Profile
 
 #: trainable models save a checkpoint every this many epochs into their stage's work folder, so
@@ -66,21 +68,36 @@ class _Entry:
     def _fit_resumable(self, scratch, filename, *, new, load, epochs_done, fit_chunk,
                        epochs: int) -> dict:
         """Train ``epochs`` epochs in chunks of :data:`CHECKPOINT_EVERY`, saving a checkpoint
-        into ``scratch`` after each chunk and starting from one if it is there."""
+        into ``scratch`` after each chunk and starting from one if it is there.
+
+        Beside the checkpoint, ``<filename>.json`` holds the epochs it holds and the training
+        seconds spent on them, so ``train_seconds`` of a resumed run counts every attempt (work
+        lost after an attempt's last checkpoint excluded); ``None`` if that record is missing.
+        """
         ckpt = Path(scratch) / filename if scratch is not None else None
+        record = ckpt.with_name(ckpt.name + ".json") if ckpt is not None else None
+        prior: float | None = 0.0
         if ckpt is not None and ckpt.exists():
             self.model = load(ckpt)
             resumed = epochs_done(self.model)
+            info = json.loads(record.read_text()) if record.exists() else {}
+            prior = info.get("seconds") if info.get("epochs") == resumed else None
         else:
             self.model, resumed = new(), 0
-        done = resumed
+        done, t0 = resumed, time.perf_counter()
+
+        def spent():
+            return None if prior is None else prior + time.perf_counter() - t0
+
         while done < epochs:
             k = min(CHECKPOINT_EVERY, epochs - done)
             fit_chunk(k)
             done += k
             if ckpt is not None and done < epochs:
                 self.model.save(ckpt)
-        return {"epochs": epochs, "resumed_from_epoch": resumed,
+                text = json.dumps({"epochs": done, "seconds": spent()})
+                atomic_write(record, lambda p, text=text: Path(p).write_text(text))
+        return {"epochs": epochs, "resumed_from_epoch": resumed, "train_seconds": spent(),
                 "history": history_columns(self.model.history_)}
 
     def save(self, folder: Path) -> None:

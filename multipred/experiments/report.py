@@ -10,7 +10,6 @@ import json
 import logging
 import platform
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -43,13 +42,14 @@ def git_commit() -> str | None:
     return out.stdout.strip() + ("-dirty" if dirty else "")
 
 
-def build_metrics(*, suite, profile, sets, test_names, metrics, stages, seed, data) -> dict:
-    """Everything the report shows, as one JSON-able dict."""
+def build_metrics(*, suite, profile, sets, test_names, metrics, stages, seed, data,
+                  command: str | None = None) -> dict:
+    """Everything the report shows, as one JSON-able dict; ``command`` is the command line that
+    started the run (``None``: a library call)."""
     return {
         "run": {"suite": suite, "profile": profile.name, "seed": seed,
                 "data": str(data) if data is not None else "simulated",
-                "command": " ".join(["multipred"] + sys.argv[1:]) if sys.argv[0].endswith(
-                    "multipred") else None,
+                "command": command,
                 "multipred_version": multipred.__version__, "commit": git_commit(),
                 "python": platform.python_version(), "machine": platform.machine()},
         "settings": profile.to_dict(),
@@ -58,9 +58,29 @@ def build_metrics(*, suite, profile, sets, test_names, metrics, stages, seed, da
         "models": metrics,
         "paper": {"physical_rsa": PHYSICAL_RSA, "sim_roc": SIM_ROC},
         "claims": check_claims(metrics, suite, profile.rsa_alpha),
-        "stages": {k: {"seconds": round(v.seconds, 3), "reused": v.reused}
-                   for k, v in stages.items()},
+        "stages": {k: _stage_times(v) for k, v in stages.items()},
     }
+
+
+def _stage_times(res) -> dict:
+    """A stage's wall time; a training stage resumed from a checkpoint also says from which
+    epoch and how many training seconds all its attempts took together."""
+    out = {"seconds": round(res.seconds, 3), "reused": res.reused}
+    summary = res.summary or {}
+    if summary.get("resumed_from_epoch"):
+        out["resumed_from_epoch"] = summary["resumed_from_epoch"]
+        if summary.get("train_seconds") is not None:
+            out["train_seconds_all_attempts"] = round(summary["train_seconds"], 3)
+    return out
+
+
+def _stage_note(v: dict) -> str:
+    if "resumed_from_epoch" not in v:
+        return ""
+    note = f"resumed from epoch {v['resumed_from_epoch']}"
+    if "train_seconds_all_attempts" in v:
+        note += f"; training over all attempts {v['train_seconds_all_attempts']:.1f} s"
+    return note
 
 
 def _fmt(x, digits=3):
@@ -152,12 +172,14 @@ def render_markdown(m: dict, figures: list[tuple[str, str]]) -> str:
         for fname, caption in figures:
             lines += [f"![{caption}]({fname})", "", f"*{caption}*", ""]
     lines += ["", "## Stage wall times", "",
-              ("Seconds each stage took when it was computed; *reused* stages were read from the "
-              "stage cache by this run."), "", "| stage | seconds | reused |", "|---|---|---|"]
+              ("Seconds each stage took when it was computed (by its last attempt, for a training "
+               "stage resumed from a checkpoint); *reused* stages were read from the stage cache "
+               "by this run."), "", "| stage | seconds | reused | note |", "|---|---|---|---|"]
     for k, v in m["stages"].items():
-        lines.append(f"| {k} | {v['seconds']:.1f} | {'yes' if v['reused'] else 'no'} |")
+        lines.append(f"| {k} | {v['seconds']:.1f} | {'yes' if v['reused'] else 'no'} | "
+                     f"{_stage_note(v)} |")
     if m.get("total_seconds") is not None:
-        lines.append(f"| (this run, total) | {m['total_seconds']:.1f} | |")
+        lines.append(f"| (this run, total) | {m['total_seconds']:.1f} | | |")
     return "\n".join(lines) + "\n"
 
 

@@ -58,7 +58,7 @@ def load_sets(folder: Path) -> dict:
 def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/quick", *,
               seed: int = 0, data: str | Path | None = None, models=None,
               scale: float | None = None, epochs: int | None = None,
-              quiet: bool = False) -> RunResult:
+              quiet: bool = False, command: str | None = None) -> RunResult:
     """Run the paper's experiments end to end and write ``out/report.md``.
 
     Parameters
@@ -80,6 +80,9 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
         Override the profile's data scale and the training epochs of every model.
     quiet : bool
         No progress bars and no per-stage lines.
+    command : str, optional
+        The command line that started the run, recorded in the report (``multipred
+        reproduce`` passes its own).
     """
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; choose one of {list(SUITES)}")
@@ -185,7 +188,8 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
 
     def base_metrics(stage_results):
         return build_metrics(suite=suite, profile=prof, sets=sets, test_names=test_names,
-                             metrics=all_metrics, stages=stage_results, seed=seed, data=data)
+                             metrics=all_metrics, stages=stage_results, seed=seed, data=data,
+                             command=command)
 
     def make_figures(folder: Path):
         captions = write_figures(folder, base_metrics(cache.results), sets, eval_dirs)
