@@ -37,8 +37,26 @@ DEFAULT_MODALITIES = {"visual": [1000, 300], "tactile": [50, 20]}
 DEFAULT_LIKELIHOODS = {"visual": "bernoulli", "tactile": "gaussian"}
 
 
+_DENORMALS_FLUSHED = False
+
+
 def _torch():
-    return require("torch", "JMVAE")
+    """torch, imported on first use; the first call also switches on flush-to-zero.
+
+    Adam's moment estimates of a weight whose gradient stays zero (a first-layer weight of an
+    often-black pixel) decay into the subnormal range and then stay there, since ``0.9`` times
+    the smallest subnormal rounds back to it. Arithmetic on subnormals is about a hundred times
+    slower on x86, and at the paper's sizes on simulated images it made JMVAE training 2-9x
+    slower than on random data. ``torch.set_flush_denormal(True)`` (FTZ/DAZ) is per thread and
+    inherited by threads created later, so it is set once, before this module runs any torch
+    operation, for the whole process; values below 1.2e-38 then count as zero.
+    """
+    global _DENORMALS_FLUSHED
+    torch = require("torch", "JMVAE")
+    if not _DENORMALS_FLUSHED:
+        torch.set_flush_denormal(True)
+        _DENORMALS_FLUSHED = True
+    return torch
 
 
 @contextmanager
