@@ -138,18 +138,17 @@ def _sim_place_recognition(entry, tests, poses, profile, arrays) -> dict:
     starts = np.cumsum([0] + [len(poses[s]) for s in names])[:-1]
     z_all = [arrays.get(f"z/{s}/both") for s in names]
     if all(z is not None for z in z_all):
-        from multipred.analysis import representation_rdm
-
         x, metric = np.concatenate(z_all), "correlation"
-        d_all = representation_rdm(x)
     else:  # a model that only gives distances: the memory reads the within-sequence matrix
         everything = {m: np.concatenate([tests[s][m] for s in names]) for m in tests[names[0]]}
-        d_all = entry.distances(everything, everything, tags=("all", "all"))
-        x, metric = d_all, "precomputed"
+        x, metric = entry.distances(everything, everything, tags=("all", "all")), "precomputed"
     threshold, source = profile.viewcell_threshold, "profile"
     if threshold is None and out.get("roc_2_3"):
         threshold, source = out["roc_2_3"]["best_threshold"], "roc"
     if threshold is None:  # no ROC: the distance that 5 % of all sample pairs fall below
+        from multipred.analysis import representation_rdm
+
+        d_all = representation_rdm(x) if metric == "correlation" else x
         off = d_all[~np.eye(len(d_all), dtype=bool)]
         threshold, source = float(np.quantile(off, VIEWCELL_QUANTILE)), "quantile"
     mem = ViewCellMemory(threshold=max(float(threshold), 1e-12), metric=metric,
