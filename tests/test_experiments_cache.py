@@ -59,3 +59,43 @@ def test_failed_stage_leaves_no_finished_folder(tmp_path):
     assert not any((p / MARKER).exists() for p in tmp_path.iterdir())
     with pytest.raises(RuntimeError, match="has not run"):
         cache.run("b", {}, lambda f: {}, depends=("zzz",))
+
+
+def _stage_writing(calls):
+    def fn(folder):
+        calls.append(1)
+        (folder / "sub").mkdir(exist_ok=True)
+        (folder / "sub" / "arrays.bin").write_bytes(b"x" * 100)
+        (folder / "model.bin").write_bytes(b"y" * 50)
+        return {"n": len(calls)}
+    return fn
+
+
+def test_record_holds_size_and_sha256_of_every_artefact(tmp_path):
+    import hashlib
+
+    res = StageCache(tmp_path, log=None).run("a", {}, _stage_writing([]))
+    info = json.loads((res.path / MARKER).read_text())
+    assert info["artefacts"] == {
+        "model.bin": {"size": 50, "sha256": hashlib.sha256(b"y" * 50).hexdigest()},
+        "sub/arrays.bin": {"size": 100, "sha256": hashlib.sha256(b"x" * 100).hexdigest()}}
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip", "delete"])
+def test_damaged_artefact_is_recomputed(tmp_path, damage):
+    calls, lines = [], []
+    res = StageCache(tmp_path, log=None).run("a", {}, _stage_writing(calls))
+    target = res.path / "sub" / "arrays.bin"
+    if damage == "truncate":
+        target.write_bytes(b"x" * 10)
+    elif damage == "flip":  # same size, other bytes: only the checksum notices
+        target.write_bytes(b"x" * 99 + b"z")
+    else:
+        target.unlink()
+    again = StageCache(tmp_path, log=lines.append).run("a", {}, _stage_writing(calls))
+    assert not again.reused and calls == [1, 1]
+    assert target.read_bytes() == b"x" * 100
+    assert "sub/arrays.bin" in lines[0] and "computing the stage again" in lines[0]
+    # intact now: reused, silently verified
+    third = StageCache(tmp_path, log=None).run("a", {}, _stage_writing(calls))
+    assert third.reused and calls == [1, 1]

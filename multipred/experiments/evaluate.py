@@ -50,11 +50,14 @@ def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str
         Named arrays for figures and notebooks (representations, per-sample rho and MSE).
     """
     from multipred.analysis import per_sample_mse, pose_rdm, representation_rdm, rsa
+    from multipred.analysis.rsa_readings import rsa_readings
 
     metrics: dict = {"rsa": {}, "reconstruction": {}}
     arrays: dict[str, np.ndarray] = {}
+    pose_all = pose_rdm(np.concatenate([poses[s] for s in tests]))
+    all_distances: dict = {}
     for cond in CONDITIONS:
-        pooled_rho, pooled_p = [], []
+        pairs, zs = [], []
         per_set = {}
         recon = {m: [] for m in profile.modalities} if entry.generative else None
         for set_name, inputs in tests.items():
@@ -66,10 +69,11 @@ def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str
             else:
                 d = entry.distances(sub, sub, tags=(set_name, set_name))
             arrays[f"rdm/{set_name}/{cond}"] = np.asarray(d, dtype=np.float32)
-            res = rsa(d, pose_rdm(poses[set_name]), alpha=profile.rsa_alpha)
+            p_set = pose_rdm(poses[set_name])
+            res = rsa(d, p_set, alpha=profile.rsa_alpha, n_boot=0)
             per_set[set_name] = _summary(res)
-            pooled_rho.append(np.asarray(res.rho))
-            pooled_p.append(np.asarray(res.p))
+            pairs.append((d, p_set))
+            zs.append(z)
             arrays[f"rho/{set_name}/{cond}"] = np.asarray(res.rho)
             arrays[f"p/{set_name}/{cond}"] = np.asarray(res.p)
             if recon is not None:
@@ -81,21 +85,25 @@ def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str
                     if set_name == next(iter(tests)):  # a few examples for figures 10 and 11
                         arrays[f"recon/{set_name}/{cond}/{m}"] = np.asarray(rec[m][:4], np.float32)
                         arrays[f"input/{set_name}/{m}"] = np.asarray(inputs[m][:4], np.float32)
-        rho = np.concatenate(pooled_rho)
-        p = np.concatenate(pooled_p)
-        metrics["rsa"][cond] = {
-            "pooled": {"mean_rho": float(rho.mean()),
-                       "fraction_significant": float(np.mean((p < profile.rsa_alpha) & (rho > 0))),
-                       "n": int(rho.size), "p_mean_rho": _p_positive(rho)},
-            "sets": per_set,
-        }
+        if all(z is not None for z in zs):  # one RDM over every test sample together
+            d_all = representation_rdm(np.concatenate(zs))
+        else:  # a model that only gives distances
+            everything = {m: np.concatenate([condition_inputs(tests[s], cond)[m] for s in tests])
+                          for m in condition_inputs(next(iter(tests.values())), cond)}
+            d_all = all_distances[cond] = entry.distances(everything, everything,
+                                                          tags=("all", "all"))
+        metrics["rsa"][cond] = {**rsa_readings(pairs, (d_all, pose_all),
+                                               alpha=profile.rsa_alpha),
+                                "sets": per_set}
+        del d_all
         if recon is not None:
             metrics["reconstruction"][cond] = {
                 m: {"mean_mse": float(np.concatenate(v).mean()),
                     "median_mse": float(np.median(np.concatenate(v)))}
                 for m, v in recon.items()}
     if suite == "sim":
-        metrics.update(_sim_place_recognition(entry, tests, poses, profile, arrays))
+        metrics.update(_sim_place_recognition(entry, tests, poses, profile, arrays,
+                                              all_distances.get("both")))
     return metrics, arrays
 
 
@@ -109,7 +117,7 @@ VIEWCELL_FIELDS = ("cell", "is_relocalisation", "matched_cell", "matched_pose", 
                    "poses", "cell_poses", "cell_samples")
 
 
-def _sim_place_recognition(entry, tests, poses, profile, arrays) -> dict:
+def _sim_place_recognition(entry, tests, poses, profile, arrays, all_distances=None) -> dict:
     """View-cell memory over the test sets in sequence and the ROC between sets 2 and 3."""
     from multipred.analysis import ViewCellMemory, place_recognition_roc, pose_distance
 
@@ -139,6 +147,8 @@ def _sim_place_recognition(entry, tests, poses, profile, arrays) -> dict:
     z_all = [arrays.get(f"z/{s}/both") for s in names]
     if all(z is not None for z in z_all):
         x, metric = np.concatenate(z_all), "correlation"
+    elif all_distances is not None:  # distances only, already computed for the RSA
+        x, metric = all_distances, "precomputed"
     else:  # a model that only gives distances: the memory reads the within-sequence matrix
         everything = {m: np.concatenate([tests[s][m] for s in names]) for m in tests[names[0]]}
         x, metric = entry.distances(everything, everything, tags=("all", "all")), "precomputed"
@@ -170,16 +180,6 @@ def _sim_place_recognition(entry, tests, poses, profile, arrays) -> dict:
         "within_set": {names[a]: int(closures[a, a]) for a in range(len(names))},
     }
     return out
-
-
-def _p_positive(rho: np.ndarray) -> float:
-    """One-sided Wilcoxon signed-rank p that the per-sample rhos are centred above zero."""
-    from scipy import stats
-
-    rho = rho[np.isfinite(rho)]
-    if rho.size < 3 or np.all(rho == 0):
-        return 1.0
-    return float(stats.wilcoxon(rho, alternative="greater").pvalue)
 
 
 def _num(x):
