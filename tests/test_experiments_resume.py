@@ -73,15 +73,47 @@ def test_interrupted_training_resumes_exactly(tmp_path, small, monkeypatch):
     np.testing.assert_array_equal(reference.represent(data), resumed.represent(data))
 
 
-def test_interrupted_jmvae_training_resumes_from_its_checkpoint(tmp_path, small, monkeypatch):
+def test_interrupted_jmvae_training_resumes_exactly(tmp_path, small, monkeypatch):
     pytest.importorskip("torch")
     from multipred.baselines import JMVAE
 
     prof, data = small
     prof = replace(prof, jmvae={"epochs": 3, "batch_size": 10, "alpha": 0.1,
                                 "warmup_epochs": 1})
+    monkeypatch.setattr(models_mod, "CHECKPOINT_EVERY", 1)
+    reference = make_entry("jmvae-kl", prof, 0, (1, 1, 1))
+    reference.fit(data)
+
     res = _interrupt_then_resume(tmp_path, monkeypatch, JMVAE, "jmvae-kl", prof, data)
     assert res.summary == {"resumed_from_epoch": 2, "epochs": 3}
     resumed = make_entry("jmvae-kl", prof, 0, (1, 1, 1))
     resumed.load(res.path)
     assert resumed.model.n_epochs_ == 3
+    a, b = reference.model._net.state_dict(), resumed.model._net.state_dict()
+    assert list(a) == list(b)
+    for k in a:
+        np.testing.assert_array_equal(a[k].numpy(), b[k].numpy(), err_msg=k)
+    # the exported model file carries no optimiser state; the checkpoint did
+    import torch
+
+    assert "training" not in torch.load(res.path / "model.pt", weights_only=True)
+
+
+def test_jmvae_checkpoint_keeps_adam_state(tmp_path, small):
+    pytest.importorskip("torch")
+    from multipred.baselines import JMVAE
+
+    _, data = small
+    kw = dict(kind="zero", modalities={"visual": [12, 6], "tactile": [6, 3]}, latent=4, seed=3)
+    whole = JMVAE(**kw).fit(data, epochs=3, batch_size=10, progress=False)
+    part = JMVAE(**kw).fit(data, epochs=2, batch_size=10, progress=False)
+    part.save(tmp_path / "ck.pt", training_state=True)
+    part.save(tmp_path / "plain.pt")
+    cont = JMVAE.load(tmp_path / "ck.pt").fit(data, epochs=1, batch_size=10, progress=False)
+    fresh = JMVAE.load(tmp_path / "plain.pt").fit(data, epochs=1, batch_size=10, progress=False)
+    w = {k: v.numpy() for k, v in whole._net.state_dict().items()}
+    for k, v in cont._net.state_dict().items():
+        np.testing.assert_array_equal(w[k], v.numpy(), err_msg=k)
+    # without the training state Adam restarts: the weights differ
+    assert any(not np.array_equal(w[k], v.numpy()) for k, v in fresh._net.state_dict().items())
+    assert cont.history_["loss"] == pytest.approx(whole.history_["loss"], rel=0, abs=0)

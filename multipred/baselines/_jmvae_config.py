@@ -113,4 +113,23 @@ def read_model_file(cls, path, torch):
     model._net.eval()
     model.n_epochs_ = int(header.get("n_epochs", 0))
     model.history_ = {str(k): [float(x) for x in v] for k, v in header.get("history", {}).items()}
+    if "training" in payload:  # a training checkpoint: continue exactly where it stopped
+        _restore_training(model, payload["training"], path, torch)
     return model
+
+
+def _restore_training(model, training, path, torch) -> None:
+    """Adam's state and the two random generators of a checkpoint written with
+    ``save(..., training_state=True)``."""
+    import numpy as np
+
+    try:
+        opt = torch.optim.Adam(model._net.parameters(), lr=model.lr, fused=True)
+        opt.load_state_dict(training["optimizer"])
+        noise = torch.Generator()
+        noise.set_state(training["noise"])
+        order = np.random.default_rng()
+        order.bit_generator.state = json.loads(training["order_rng"])
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        raise FileFormatError(f"{path}: damaged training state: {exc}") from exc
+    model._opt, model._noise, model._order_rng = opt, noise, order

@@ -452,12 +452,20 @@ class JMVAE:
         return {m: np.concatenate([o[m] for o in outs], axis=0) for m in self.modalities}
 
     # ------------------------------------------------------------------ files
-    def save(self, path) -> Path:
+    def save(self, path, *, training_state: bool = False) -> Path:
         """Write the model to ``path`` atomically (torch state dict + JSON header).
 
         The file is a ``torch.save`` archive of plain containers (no pickled classes) that
-        :meth:`load` reads with ``weights_only=True``. The Adam moments are not saved: ``fit``
-        after ``load`` restarts them.
+        :meth:`load` reads with ``weights_only=True``.
+
+        Parameters
+        ----------
+        path : path
+        training_state : bool
+            Also keep what continuing the training needs to end exactly where an uninterrupted
+            run would: Adam's state (step counts and moment estimates), the noise generator's
+            state and the minibatch-order generator's state (a training checkpoint). Without it
+            (an exported model) ``fit`` after ``load`` restarts Adam and the generators.
         """
         from multipred import __version__
         from multipred._io import atomic_write
@@ -473,6 +481,11 @@ class JMVAE:
                    "header": json.dumps(header),  # key order matters (modality order)
                    "state_dict": {k: v.detach().clone() for k, v in
                                   self._net.state_dict().items()}}
+        if training_state and self._opt is not None:
+            payload["training"] = {
+                "optimizer": self._opt.state_dict(),
+                "noise": self._noise.get_state(),
+                "order_rng": json.dumps(self._order_rng.bit_generator.state)}
         return atomic_write(path, lambda tmp: torch.save(payload, tmp))
 
     @classmethod

@@ -66,13 +66,14 @@ class _Entry:
         return {}
 
     def _fit_resumable(self, scratch, filename, *, new, load, epochs_done, fit_chunk,
-                       epochs: int) -> dict:
+                       epochs: int, save=None) -> dict:
         """Train ``epochs`` epochs in chunks of :data:`CHECKPOINT_EVERY`, saving a checkpoint
         into ``scratch`` after each chunk and starting from one if it is there.
 
         Beside the checkpoint, ``<filename>.json`` holds the epochs it holds and the training
         seconds spent on them, so ``train_seconds`` of a resumed run counts every attempt (work
         lost after an attempt's last checkpoint excluded); ``None`` if that record is missing.
+        ``save(model, path)`` writes a checkpoint (default ``model.save(path)``).
         """
         ckpt = Path(scratch) / filename if scratch is not None else None
         record = ckpt.with_name(ckpt.name + ".json") if ckpt is not None else None
@@ -94,7 +95,7 @@ class _Entry:
             fit_chunk(k)
             done += k
             if ckpt is not None and done < epochs:
-                self.model.save(ckpt)
+                (save or (lambda m, p: m.save(p)))(self.model, ckpt)
                 text = json.dumps({"epochs": done, "seconds": spent()})
                 atomic_write(record, lambda p, text=text: Path(p).write_text(text))
         return {"epochs": epochs, "resumed_from_epoch": resumed, "train_seconds": spent(),
@@ -188,9 +189,10 @@ class JMVAEEntry(_Entry):
 
         cfg = dict(self.profile.jmvae)
         epochs, batch = cfg.pop("epochs"), cfg.pop("batch_size")
-        # the checkpoint resumes the weights; Adam's moment estimates restart
+        # exact resumption: the checkpoint also holds Adam's state and both generators' states
+        # (the exported model.pt does not)
         return self._fit_resumable(
-            scratch, "checkpoint.pt",
+            scratch, "checkpoint.pt", save=lambda m, p: m.save(p, training_state=True),
             new=lambda: JMVAE(kind=self.kind, modalities=self.profile.modalities,
                               latent=self.profile.latent, seed=self.seed, **cfg),
             load=JMVAE.load, epochs_done=lambda m: m.n_epochs_, epochs=epochs,
