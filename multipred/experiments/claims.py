@@ -3,6 +3,7 @@ testable with this run, e.g. a model left out, or a simulated-suite analysis on 
 
 from __future__ import annotations
 
+import numpy as np
 from scipy import stats
 
 from multipred.experiments.paper import CLAIMS, PHYSICAL_RSA, SIM_ROC
@@ -114,4 +115,61 @@ def check_claims(models: dict, suite: str, alpha: float) -> dict:
         put("sim_roc", roc["auc"] >= SIM_ROC["auc"] - 0.1,
             f"AUC {roc['auc']:.3f} (paper {SIM_ROC['auc']}), best threshold "
             f"{roc['best_threshold']:.3f} (paper {SIM_ROC['best_threshold']})")
+    return out
+
+
+def claim_margins(models: dict, suite: str, alpha: float) -> dict:
+    """Per claim, the numbers its rule compares, as margins that are positive where it holds.
+
+    ``{claim: {part: margin}}``; a claim the run cannot test is left out. Comparisons between
+    models are differences within the run (over seeds: paired per-seed differences):
+    ``mpn_beats_jmvae_rsa`` gives, per condition, MultiPredNet's mean rho minus the better
+    JMVAE's; the reconstruction claims the runner-up's MSE minus the named model's;
+    ``all_models_significant_visual`` ``log10(alpha / p)`` of the least significant model; the
+    fraction claims the distance of the fraction from its bound; ``sim_all_sets_significant``
+    the smallest ``mean rho - rho_critical(n)`` over the sets; ``sim_loop_closures`` the fewest
+    events of a pair of sets; ``sim_roc`` the AUC minus its bound.
+    """
+    from multipred.analysis import rho_critical
+
+    out: dict = {}
+    have = set(models)
+    if {PCN, JZ, JK} <= have:
+        out["mpn_beats_jmvae_rsa"] = {
+            c: _pooled(models, PCN, c)["mean_rho"]
+            - max(_pooled(models, m, c)["mean_rho"] for m in (JZ, JK)) for c in CONDITIONS}
+        p = max(_pooled(models, m, "visual")["p_mean_rho"] for m in (PCN, JZ, JK))
+        out["all_models_significant_visual"] = {
+            "log10(alpha/p)": float(np.log10(alpha / max(p, 1e-300)))}
+    if JZ in have:
+        out["jmvae_zero_fails_tactile"] = {
+            "0.5 - fraction": 0.5 - _pooled(models, JZ, "tactile")["fraction_significant"]}
+    if PCN in have:
+        out["mpn_significant_tactile"] = {
+            "fraction - 0.5": _pooled(models, PCN, "tactile")["fraction_significant"] - 0.5}
+    gen = [m for m in (PCN, JZ, JK) if m in have]
+    if len(gen) == 3:
+        for key, mod, best in (("mpn_best_visual_reconstruction", "visual", PCN),
+                               ("jmvae_kl_best_tactile_reconstruction", "tactile", JK)):
+            out[key] = {}
+            for c in CONDITIONS:
+                e = {m: models[m]["reconstruction"][c][mod]["mean_mse"] for m in gen}
+                out[key][c] = min(v for m, v in e.items() if m != best) - e[best]
+    if "random" in have:
+        out["random_control_null"] = {
+            "0.05 - fraction": 0.05 - _pooled(models, "random", "both")["fraction_significant"]}
+    if suite != "sim" or PCN not in have:
+        return out
+    sets = models[PCN]["rsa"]["both"]["sets"]
+    out["sim_all_sets_significant"] = {"min(mean rho - rho_critical)": min(
+        v["mean_rho"] - rho_critical(v["n"], alpha) for v in sets.values())}
+    vc = models[PCN].get("viewcells")
+    if vc is not None:
+        cl = vc["closures"]
+        out["sim_loop_closures"] = {"fewest events": float(min(
+            cl.get(f"{a}->{b}", 0) + cl.get(f"{b}->{a}", 0)
+            for a, b in (("test2", "test3"), ("test5", "test6"), ("test1", "test5"))))}
+    roc = models[PCN].get("roc_2_3")
+    if roc is not None:
+        out["sim_roc"] = {"AUC - bound": roc["auc"] - (SIM_ROC["auc"] - 0.1)}
     return out

@@ -25,6 +25,10 @@ def add_arguments(p):
                         "settings (200 epochs, full data; hours)")
     p.add_argument("--out", default="runs/quick", help="output folder for the report and stages")
     p.add_argument("--seed", type=int, default=0, help="seed of data generation and of every model")
+    p.add_argument("--seeds", type=int, nargs="+", default=None, metavar="S",
+                   help="one complete run per seed into OUT/seed-<S>/ and OUT/report.md over "
+                        "all of them (mean, sd, 95 %% interval; each claim judged per seed); "
+                        "overrides --seed")
     p.add_argument("--data", default=None,
                    help="folder of existing data sets (train.npz, test1.npz, ... as written by "
                         "'multipred simulate', or the authors' .mat layout) instead of simulating")
@@ -35,6 +39,12 @@ def add_arguments(p):
     p.add_argument("--epochs", type=int, default=None,
                    help="override the training epochs of every model")
     p.add_argument("--quiet", action="store_true", help="no progress bars or stage lines")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="run independent stages (seeds x models) at the same time on a Dask "
+                        "LocalCluster of N processes (needs the 'dask' extra)")
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="run the stages on an existing Dask cluster; its workers need multipred "
+                        "installed and OUT on a shared filesystem (needs the 'dask' extra)")
 
 
 def run(args) -> int:
@@ -44,12 +54,29 @@ def run(args) -> int:
         raise ValueError(f"--scale must be in (0, 1], got {args.scale}")
     if args.epochs is not None and args.epochs < 1:
         raise ValueError(f"--epochs must be >= 1, got {args.epochs}")
-    res = reproduce(args.suite, args.profile, args.out, seed=args.seed, data=args.data,
-                    models=args.models, scale=args.scale, epochs=args.epochs, quiet=args.quiet,
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    if args.workers is not None and args.scheduler is not None:
+        raise ValueError("give --workers or --scheduler, not both")
+    if args.workers is not None or args.scheduler is not None:
+        from multipred.experiments.dask_engine import _distributed
+
+        _distributed()  # fail now, in one line naming the extra, not after simulating
+    res = reproduce(args.suite, args.profile, args.out, seed=args.seed, seeds=args.seeds,
+                    data=args.data, models=args.models, scale=args.scale, epochs=args.epochs,
+                    quiet=args.quiet, workers=args.workers, scheduler=args.scheduler,
                     command=shlex.join(["multipred", *getattr(args, "_argv", ["reproduce"])]))
     if not args.quiet:
-        claims = res.metrics["claims"].values()
-        ok = sum(c["reproduced"] is True for c in claims)
-        tested = sum(c["reproduced"] is not None for c in claims)
-        print(f"{ok} of {tested} tested claims reproduced; report: {res.report}")
+        if "across_seeds" in res.metrics:
+            claims = res.metrics["across_seeds"]["claims"].values()
+            words = [c["verdict"] for c in claims if c["verdict"] != "not tested"]
+            print(f"over {len(res.metrics['seeds'])} seeds: "
+                  + ", ".join(f"{words.count(w)} {w}" for w in
+                              ("reproduced", "mixed", "not reproduced"))
+                  + f" of {len(words)} tested claims; report: {res.report}")
+        else:
+            claims = res.metrics["claims"].values()
+            ok = sum(c["reproduced"] is True for c in claims)
+            tested = sum(c["reproduced"] is not None for c in claims)
+            print(f"{ok} of {tested} tested claims reproduced; report: {res.report}")
     return 0

@@ -20,10 +20,9 @@ from multipred.experiments.claims import check_claims
 from multipred.experiments.models import LABELS
 from multipred.experiments.paper import PHYSICAL_RSA, SIM_ROC
 from multipred.experiments.profiles import CONDITIONS
+from multipred.experiments.report_rsa import COND_LABEL, reading_note, rsa_table
 
 log = logging.getLogger(__name__)
-
-COND_LABEL = {"both": "both", "visual": "vision only", "tactile": "touch only"}
 
 
 def git_commit() -> str | None:
@@ -101,18 +100,16 @@ def render_markdown(m: dict, figures: list[tuple[str, str]]) -> str:
               + ", ".join(f"{k} ({v})" for k, v in m["data"].items()), ""]
     lines += ["## Place recognition: rowwise RSA", "",
               ("Spearman's rho between each sample's row of the representation RDM (1 - Pearson) "
-              "and of the pose RDM, pooled over all test sets; *significant* counts samples with "
-              f"p < {m['settings']['rsa_alpha']} and rho > 0. The paper's figures are from its "
-              "physical data set (N = 292)."), ""]
-    lines += ["| condition | model | mean rho | significant | paper mean rho | paper significant |",
-              "|---|---|---|---|---|---|"]
-    for c in CONDITIONS:
-        for name, mm in models.items():
-            pooled = mm["rsa"][c]["pooled"]
-            paper = m["paper"]["physical_rsa"][c].get(name)
-            lines.append(f"| {COND_LABEL[c]} | {LABELS.get(name, name)} | "
-                         f"{_fmt(pooled['mean_rho'])} | {_pct(pooled['fraction_significant'])} | "
-                         f"{_fmt(paper[0]) if paper else '-'} | {_pct(paper[1]) if paper else '-'} |")
+               "and of the pose RDM; *significant* counts samples with "
+               f"p < {m['settings']['rsa_alpha']} and rho > 0. The paper's figures are from its "
+               "physical data set (N = 292)."), ""]
+    lines += reading_note(m["settings"]["rsa_alpha"]) + [""]
+
+    def cell(name, c, reading, q):
+        v = models[name]["rsa"][c].get(reading, {}).get(q)
+        return "-" if v is None else (_fmt(v) if q == "mean_rho" else _pct(v))
+
+    lines += rsa_table(list(models), cell)
     lines += ["", "Per test set (both modalities), mean rho / significant:", ""]
     tests = m["test_sets"]
     lines += ["| model | " + " | ".join(tests) + " |", "|---|" + "---|" * len(tests)]

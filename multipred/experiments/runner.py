@@ -1,15 +1,14 @@
-"""``multipred reproduce``: the paper's experiments as resumable, hash-keyed stages.
+"""``multipred reproduce``: the paper's experiments as a graph of resumable, hash-keyed stages.
 
-Stages, in order: ``data`` (simulate the suite or read ``--data DIR``), ``preprocess`` (image
-scaling and the tactile min-max scaler fitted on the training set), ``train-<model>`` for every
-trainable model, ``eval-<model>`` for every model, and ``report``. Each stage's artefacts live in
-``OUT/stages/<stage>-<key>/``; see :mod:`multipred.experiments.cache` for how keys make the run
-resumable.
+:func:`reproduce` is a short walk: build the graph (:mod:`multipred.experiments.stages`, one
+complete run per seed), run it (in this process, or on Dask with ``workers`` / ``scheduler``),
+then write each seed's report and, for several seeds, the report over all of them
+(:mod:`multipred.experiments.seeds`). Stage artefacts live in ``<run>/stages/<stage>-<key>/``;
+see :mod:`multipred.experiments.cache` for how keys, locks and checksums make a run resumable.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import shutil
@@ -17,19 +16,27 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-from multipred._io import save_npz
-from multipred.experiments.cache import StageCache
-from multipred.experiments.models import MODEL_NAMES, make_entry
+from multipred.experiments.graph import run_serial
+from multipred.experiments.models import MODEL_NAMES
 from multipred.experiments.profiles import SUITES, Profile, get_profile
+from multipred.experiments.stages import (
+    files_digest,  # noqa: F401  (re-exported: the runner's helpers before the graph existed)
+    load_sets,
+    model_metrics,
+    seed_graph,
+    test_names_of,
+)
 
 log = logging.getLogger(__name__)
 
 
 @dataclass
 class RunResult:
-    """Where a reproduction wrote its report, its metrics and how long each stage took."""
+    """Where a reproduction wrote its report, its metrics and how long each stage took.
+
+    For several seeds ``metrics`` is the report over all of them (``"per_seed"`` holds each
+    seed's metrics) and ``stages`` maps ``"seed-<S>/<stage>"`` to the stage times.
+    """
 
     out: Path
     report: Path
@@ -37,28 +44,25 @@ class RunResult:
     stages: dict
 
 
-def _files_digest(folder: Path) -> str:
-    h = hashlib.sha256()
-    files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix in (".npz", ".mat"))
-    if not files:
-        raise FileNotFoundError(f"{folder}: no .npz or .mat data files found")
-    for p in files:
-        h.update(p.name.encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()[:16]
-
-
-def load_sets(folder: Path) -> dict:
-    """Read the data sets a ``data`` stage (or ``multipred simulate``) left in ``folder``."""
-    from multipred.data import load_suite
-
-    return load_suite(folder)
+def _check_seeds(seed, seeds) -> list:
+    if seeds is None:
+        seeds = [seed]
+    seeds = list(seeds)
+    if not seeds:
+        raise ValueError("seeds must name at least one seed, got none")
+    for s in seeds:
+        if isinstance(s, bool) or not isinstance(s, int) or s < 0:
+            raise ValueError(f"seeds must be non-negative integers, got {s!r}")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds must be distinct, got {seeds}")
+    return seeds
 
 
 def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/quick", *,
-              seed: int = 0, data: str | Path | None = None, models=None,
+              seed: int = 0, seeds=None, data: str | Path | None = None, models=None,
               scale: float | None = None, epochs: int | None = None,
-              quiet: bool = False, command: str | None = None) -> RunResult:
+              quiet: bool = False, command: str | None = None, workers: int | None = None,
+              scheduler: str | None = None) -> RunResult:
     """Run the paper's experiments end to end and write ``out/report.md``.
 
     Parameters
@@ -68,12 +72,18 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
         suite-specific analyses: view cells and ROC need the ``sim`` suite's six test sets).
     profile : {"quick", "paper"} or Profile
     out : path
-        Output folder; stage artefacts go to ``out/stages``.
+        Output folder; stage artefacts go to ``out/stages`` (one seed) or
+        ``out/seed-<S>/stages`` (several seeds, each ``out/seed-<S>`` a complete run).
     seed : int
-        Seed of data generation and of every model.
+        Seed of data generation and of every model (when ``seeds`` is not given).
+    seeds : sequence of int, optional
+        Several complete runs, one per seed; ``out/report.md`` and ``out/metrics.json`` then
+        summarise them (mean, sd and 95 % interval over seeds; each claim judged in every seed).
+        One seed is the same run as ``seed=``.
     data : path, optional
         Folder of existing data sets (``train.npz``, ``test1.npz``, ... or the authors' .mat
-        layout) to use instead of simulating.
+        layout) to use instead of simulating (every seed then shares the data; model seeds
+        still follow the seed).
     models : list of str, optional
         Subset of the models to run (default: all of the profile's).
     scale, epochs : optional
@@ -83,136 +93,82 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
     command : str, optional
         The command line that started the run, recorded in the report (``multipred
         reproduce`` passes its own).
+    workers : int, optional
+        Run the stages on a Dask ``LocalCluster`` of this many processes (needs the ``dask``
+        extra); independent stages (seeds x models) run at the same time.
+    scheduler : str, optional
+        Address of an existing Dask scheduler (``tcp://HOST:PORT``) to run the stages on; its
+        workers need multipred installed and ``out`` on a shared filesystem.
     """
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; choose one of {list(SUITES)}")
+    if workers is not None and scheduler is not None:
+        raise ValueError("give workers or scheduler, not both")
+    seeds = _check_seeds(seed, seeds)
     prof = get_profile(profile) if isinstance(profile, str) else profile
     prof = prof.with_overrides(scale=scale, epochs=epochs)
     models = list(prof.models if models is None else models)
     for m in models:
         if m not in MODEL_NAMES:
             raise ValueError(f"unknown model {m!r}; choose from {list(MODEL_NAMES)}")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    say = (lambda s: None) if quiet else (lambda s: print(s, flush=True))
-    cache = StageCache(out / "stages", log=say)
-    show = not quiet
-    t_start = time.perf_counter()
-
-    # 1. data -----------------------------------------------------------------------------
     if data is not None:
         data = Path(data)
         if not data.is_dir():
             raise FileNotFoundError(f"--data {data}: no such folder")
-        data_settings = {"source": "files", "digest": _files_digest(data)}
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    say = (lambda s: None) if quiet else (lambda s: print(s, flush=True))
+    t_start = time.perf_counter()
+    single = len(seeds) == 1
+    folders = {s: out if single else out / f"seed-{s}" for s in seeds}
+
+    graph = []
+    for s in seeds:
+        graph += seed_graph(suite=suite, profile=prof, seed=s, models=models,
+                            root=folders[s] / "stages", data_dir=data,
+                            prefix="" if single else f"seed-{s}/", progress=not quiet)
+    if workers is None and scheduler is None:
+        results = run_serial(graph, log=say)
     else:
-        from simulation import DATA_VERSION
+        from multipred.experiments.dask_engine import run_dask
 
-        data_settings = {"source": "simulation", "suite": suite, "seed": seed,
-                         "scale": prof.scale, "simulator": DATA_VERSION}
+        results = run_dask(graph, workers=workers, scheduler=scheduler, log=say)
 
-    def make_data(folder: Path):
-        if data is not None:
-            sets = load_sets(data)
-        else:
-            from simulation import generate_suite
+    per_seed = {}
+    for s in seeds:
+        prefix = "" if single else f"seed-{s}/"
+        mine = {sid[len(prefix):]: r for sid, r in results.items() if sid.startswith(prefix)}
+        per_seed[s] = _write_seed_report(folders[s], mine, suite=suite, profile=prof, seed=s,
+                                         models=models, data=data, command=command,
+                                         t_start=t_start)
+        say(f"report: {folders[s] / 'report.md'} (total {per_seed[s]['total_seconds']:.1f} s)")
+    if single:
+        m = per_seed[seeds[0]]
+        return RunResult(out=out, report=out / "report.md", metrics=m, stages=m["stages"])
 
-            sets = generate_suite(suite, seed=seed, scale=prof.scale, progress=show)
-        if "train" not in sets:
-            raise ValueError(f"the data has no training set (found {sorted(sets)})")
-        for name, ds in sets.items():
-            ds.save(folder / f"{name}.npz")
-        return {name: len(ds) for name, ds in sets.items()}
+    from multipred.experiments.seeds import write_seeds_report
 
-    r_data = cache.run("data", data_settings, make_data)
-    sets = load_sets(r_data.path)
-    test_names = sorted((n for n in sets if n != "train"), key=_set_order)
-    if not test_names:
-        raise ValueError("the data has no test sets (test1.npz, test2.npz, ...)")
-    image_shape = tuple(sets["train"].visual.shape[1:])
+    metrics = write_seeds_report(out, per_seed, command=command,
+                                 total_seconds=round(time.perf_counter() - t_start, 3))
+    say(f"report over seeds {seeds}: {out / 'report.md'}")
+    stages = {f"seed-{s}/{k}": v for s, m in per_seed.items() for k, v in m["stages"].items()}
+    return RunResult(out=out, report=out / "report.md", metrics=metrics, stages=stages)
 
-    # 2. preprocessing --------------------------------------------------------------------
-    def make_pre(folder: Path):
-        from multipred.data import Preprocessor
 
-        pre = Preprocessor().fit(sets["train"])
-        (folder / "preprocessor.json").write_text(json.dumps(pre.to_dict(), indent=1))
-        return {"n_train": len(sets["train"])}
+def _write_seed_report(folder: Path, results: dict, *, suite, profile, seed, models, data,
+                       command, t_start) -> dict:
+    """One seed's ``report.md``, ``metrics.json`` and ``figures/`` from its stage results."""
+    from multipred.experiments.report import build_metrics, write_report
 
-    r_pre = cache.run("preprocess", {"version": 1}, make_pre, depends=("data",))
-    from multipred.data import Preprocessor
-
-    pre = Preprocessor.from_dict(json.loads((r_pre.path / "preprocessor.json").read_text()))
-    train_inputs = _inputs(pre, sets["train"], prof)
-    tests = {n: _inputs(pre, sets[n], prof) for n in test_names}
-    poses = {n: np.asarray(sets[n].poses, np.float64) for n in test_names}
-
-    # 3. models and 4. evaluation -----------------------------------------------------------
-    from multipred.experiments.evaluate import evaluate_model
-
-    all_metrics: dict = {}
-    for name in models:
-        entry = make_entry(name, prof, seed, image_shape)
-        deps = ("data", "preprocess")
-        if entry.trainable:
-            def make_model(folder: Path, entry=entry):
-                summary = entry.fit(train_inputs, scratch=folder)
-                entry.save(folder)
-                return summary
-
-            r_model = cache.run(f"train-{name}", entry.settings(), make_model, depends=deps)
-            entry.load(r_model.path)
-            deps = (f"train-{name}",)
-
-        def make_eval(folder: Path, entry=entry):
-            metrics, arrays = evaluate_model(entry, tests, poses, prof, suite)
-            save_npz(folder / "arrays.npz", arrays, {"format": "multipred.eval",
-                                                     "format_version": 1})
-            (folder / "metrics.json").write_text(json.dumps(metrics, indent=1))
-            both = metrics["rsa"]["both"]["pooled"]
-            return {"mean_rho": round(both["mean_rho"], 4),
-                    "significant": round(both["fraction_significant"], 4)}
-
-        eval_settings = {"model": name, "inference": entry.eval_settings(), "suite": suite,
-                         "analysis": {k: getattr(prof, k) for k in
-                                      ("rsa_alpha", "pose_threshold", "n_thresholds",
-                                       "viewcell_threshold")},
-                         "version": 1}
-        r_eval = cache.run(f"eval-{name}", eval_settings, make_eval, depends=deps)
-        all_metrics[name] = json.loads((r_eval.path / "metrics.json").read_text())
-
-    # 5. figures (a stage: drawing is the slow part) and 6. the report itself --------------
-    from multipred.experiments.report import build_metrics, write_figures, write_report
-
-    eval_dirs = {m: cache.results[f"eval-{m}"].path for m in models}
-
-    def base_metrics(stage_results):
-        return build_metrics(suite=suite, profile=prof, sets=sets, test_names=test_names,
-                             metrics=all_metrics, stages=stage_results, seed=seed, data=data,
-                             command=command)
-
-    def make_figures(folder: Path):
-        captions = write_figures(folder, base_metrics(cache.results), sets, eval_dirs)
-        return {"figures": len(captions)}
-
-    r_fig = cache.run("figures", {"version": 2, "suite": suite},
-                      make_figures, depends=("data",) + tuple(f"eval-{m}" for m in models))
-    dest = out / "figures"
+    sets = load_sets(results["data"].path)
+    paths = {name: r.path for name, r in results.items()}
+    fig = results["figures"].path
+    dest = folder / "figures"
     shutil.rmtree(dest, ignore_errors=True)
-    shutil.copytree(r_fig.path / "figures", dest)
-    total = time.perf_counter() - t_start
-    metrics = base_metrics(cache.results)
-    metrics["total_seconds"] = round(total, 3)
-    write_report(out, metrics, r_fig.path / "figures.json")
-    say(f"report: {out / 'report.md'} (total {total:.1f} s)")
-    return RunResult(out=out, report=out / "report.md", metrics=metrics, stages=metrics["stages"])
-
-
-def _inputs(pre, ds, prof: Profile) -> dict:
-    x = pre.transform(ds)
-    return {m: x[m] for m in prof.modalities}
-
-
-def _set_order(name: str):
-    digits = "".join(c for c in name if c.isdigit())
-    return (int(digits) if digits else 0, name)
+    shutil.copytree(fig / "figures", dest)
+    metrics = build_metrics(suite=suite, profile=profile, sets=sets, test_names=test_names_of(sets),
+                            metrics=model_metrics(paths, models), stages=results, seed=seed,
+                            data=data, command=command)
+    metrics["total_seconds"] = round(time.perf_counter() - t_start, 3)
+    write_report(folder, metrics, fig / "figures.json")
+    return json.loads((folder / "metrics.json").read_text())
