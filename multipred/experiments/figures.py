@@ -124,13 +124,19 @@ def fig_rdms(fi: FigureInputs, set_name: str | None = None):
                  "for the ground-truth poses (paper figures 5 and 6)")
 
 
+def _total_rho_critical(fi: FigureInputs) -> float:
+    from multipred.analysis import rho_critical
+
+    return float(rho_critical(sum(len(fi.sets[t]) for t in fi.tests), fi.alpha))
+
+
 def fig_rsa_conditions(fi: FigureInputs):
     """Rho traces, cumulative significant samples and box plots per condition (figure 7)."""
     from multipred import plots
 
-    crit = _rho_critical(fi)
-    fig = _figure((13, 9))
-    axes = fig.subplots(3, 3)
+    crit, crit_total = _rho_critical(fi), _total_rho_critical(fi)
+    fig = _figure((13, 10))
+    axes = fig.subplots(3, 3, height_ratios=(1, 1, 1.25))
     colours = fi.colours(fi.models)
     for j, cond in enumerate(CONDITIONS):
         rhos = {LABELS.get(m, m): fi.pooled(m, "rho", cond) for m in fi.models}
@@ -138,11 +144,18 @@ def fig_rsa_conditions(fi: FigureInputs):
                & (fi.pooled(m, "rho", cond) > 0) for m in fi.models}
         plots.plot_rho_traces(rhos, rho_critical=crit, ax=axes[0, j], colors=colours)
         plots.plot_cumulative_significant(sig, ax=axes[1, j], colors=colours)
-        plots.plot_rho_boxplots(rhos, rho_critical=crit, ax=axes[2, j], colors=colours)
+        box = axes[2, j]
+        plots.plot_rho_boxplots(rhos, rho_critical=crit, ax=box, colors=colours)
+        for label in box.get_xticklabels():  # slanted, so that five models' labels fit
+            label.set(rotation=35, ha="right", rotation_mode="anchor", fontsize=8)
+        for ax in (axes[0, j], box):
+            ax.axhline(crit_total, color="g", linestyle=":", lw=1.2)
         axes[0, j].set_title(COND_TITLE[cond])
     return fig, ("Per-sample Spearman rho over all test sets, the cumulative count of "
                  "significant samples, and box plots, with both modalities, vision only and "
-                 f"touch only; green line: p < {fi.alpha} (paper figure 7)")
+                 f"touch only; green dashed line: p < {fi.alpha} at a test set's n (the per-set "
+                 "reading), dotted: at the total number of test samples (as the paper's "
+                 "figure 7 draws it; paper figure 7)")
 
 
 def fig_rsa_per_set(fi: FigureInputs, model: str = "multipred"):

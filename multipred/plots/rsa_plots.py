@@ -105,7 +105,7 @@ def plot_rho_boxplots(rhos: dict, *, rho_critical: float | None = None, ax=None,
     colors : sequence, optional
         Box colours (default: the paper's model colours).
     show_means : bool
-        Print each mean rho with its box (figure 6).
+        Print each mean rho under its box's label (figure 6).
     significance_colour : str
 
     Returns
@@ -116,16 +116,14 @@ def plot_rho_boxplots(rhos: dict, *, rho_critical: float | None = None, ax=None,
     fig, ax = figure_and_axes(ax, (1.3 * len(rhos) + 2.0, 3.6))
     cols = colour_list(colors, len(rhos), MODEL_COLOURS)
     bp = ax.boxplot(list(rhos.values()), patch_artist=True)
-    ax.set_xticks(range(1, len(rhos) + 1), list(rhos))
+    # the means go under the box labels, where they cannot run into whiskers or each other
+    ax.set_xticks(range(1, len(rhos) + 1),
+                  [f"{k}\nmean {np.mean(r):.3f}" if show_means else k for k, r in rhos.items()])
     for patch, c in zip(bp["boxes"], cols, strict=True):
         patch.set_facecolor(c)
         patch.set_alpha(0.5)
     if rho_critical is not None:
         ax.axhline(rho_critical, color=significance_colour, linestyle="--", label="p = alpha")
-    if show_means:
-        for i, r in enumerate(rhos.values(), start=1):
-            ax.annotate(f"mean {np.mean(r):.3f}", (i, 1), xycoords=("data", "axes fraction"),
-                        xytext=(0, -10), textcoords="offset points", ha="center", fontsize=8)
     ax.set_ylabel("Spearman's rho")
     return fig
 
