@@ -104,7 +104,8 @@ def test_jmvae_checkpoint_keeps_adam_state(tmp_path, small):
     from multipred.baselines import JMVAE
 
     _, data = small
-    kw = dict(kind="zero", modalities={"visual": [12, 6], "tactile": [6, 3]}, latent=4, seed=3)
+    kw = {"kind": "zero", "modalities": {"visual": [12, 6], "tactile": [6, 3]}, "latent": 4,
+          "seed": 3}
     whole = JMVAE(**kw).fit(data, epochs=3, batch_size=10, progress=False)
     part = JMVAE(**kw).fit(data, epochs=2, batch_size=10, progress=False)
     part.save(tmp_path / "ck.pt", training_state=True)

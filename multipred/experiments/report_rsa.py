@@ -62,12 +62,12 @@ def reading_note(alpha: float = 0.001) -> list[str]:
     fit = paper_fit(alpha)
     (c_set, k_set), (c_tot, k_tot), n = fit["per_set"], fit["total"], fit["rows"]
     return [
-        "Three readings of the paper's \"N = 292\" (REFERENCE.md section 3): `pooled` tests each "
-        "sample's rho at its own set's n; `pooled_total_n` tests the same rhos at the total "
-        "number of test samples (where figure 7 draws its line); `all_sets` builds one "
-        "representation RDM and one pose RDM over all test samples.",
+        ("Three readings of the paper's \"N = 292\" (REFERENCE.md section 3): `pooled` tests "
+         "each sample's rho at its own set's n; `pooled_total_n` tests the same rhos at the total "
+         "number of test samples (where figure 7 draws its line); `all_sets` builds one "
+         "representation RDM and one pose RDM over all test samples."),
         "",
-        f"Which one the paper's numbers fit: if a sample's rho spreads roughly symmetrically "
+        (f"Which one the paper's numbers fit: if a sample's rho spreads roughly symmetrically "
         f"around the mean, more than half of the samples are significant exactly when the mean "
         f"rho lies above the significance line. At the per-set n = {PAPER_SET_N} the line is "
         f"rho = {c_set:.3f} and {k_set} of the paper's {n} rows agree (MultiPredNet's ~70 % "
@@ -75,5 +75,5 @@ def reading_note(alpha: float = 0.001) -> list[str]:
         f"rho = {c_tot:.3f} and {k_tot} of {n} agree. So the paper's significance was tested at "
         f"N = {PAPER_TOTAL_N}; of the two readings that do that, `pooled_total_n` is the one "
         "whose RDMs are per set, as in the authors' published figure script, so it fits best. "
-        "The per-set figures (paper figure 6) use each set's own n.",
+        "The per-set figures (paper figure 6) use each set's own n."),
     ]

@@ -48,8 +48,8 @@ def render_seeds_markdown(m: dict, figures: list) -> str:
     """The text of the over-seeds ``report.md``."""
     run, seeds, acr = m["run"], m["seeds"], m["across_seeds"]
     models = list(acr["models"])
-    lines = [f"# multipred reproduction over {len(seeds)} seeds: `{run['suite']}` suite, "
-             f"`{run['profile']}` profile", ""]
+    lines = [(f"# multipred reproduction over {len(seeds)} seeds: `{run['suite']}` suite, "
+              f"`{run['profile']}` profile"), ""]
     lines += [f"- command: `{run['command']}`" if run.get("command") else
               "- command: (library call)",
               f"- multipred {run['multipred_version']}, commit `{run['commit']}`, seeds "
@@ -58,8 +58,8 @@ def render_seeds_markdown(m: dict, figures: list) -> str:
               + ", ".join(f"[seed-{s}](seed-{s}/report.md)" for s in seeds), ""]
     if m.get("total_seconds") is not None:
         lines += [f"- wall time of this run: {m['total_seconds']:.1f} s", ""]
-    lines += ["Every number below is given over seeds as mean ± standard deviation [95 % "
-              "interval of the mean, Student's t with n - 1 degrees of freedom].", ""]
+    lines += [("Every number below is given over seeds as mean ± standard deviation [95 % "
+               "interval of the mean, Student's t with n - 1 degrees of freedom]."), ""]
     lines += ["## The paper's claims, judged in every seed", "",
               ("*reproduced*: holds in every seed; *not reproduced*: fails in every seed; "
                "*mixed*: otherwise. Margins are positive where the claim holds; comparisons "
