@@ -92,8 +92,12 @@ def test_every_number_in_the_report_is_in_the_metrics():
                                         "train_seconds_all_attempts": 61.75}}}
     from multipred.experiments.paper import PHYSICAL_RSA, SIM_ROC
 
-    m["paper"] = {"physical_rsa": PHYSICAL_RSA, "sim_roc": SIM_ROC}
+    from multipred.experiments.report_rsa import paper_fit
+
+    m["paper"] = {"physical_rsa": PHYSICAL_RSA, "sim_roc": SIM_ROC,
+                  "rsa_reading_fit": paper_fit(0.001)}
     text = render_markdown(m, [])
+    assert "`pooled_total_n` is the one" in text
     assert ("| train-multipred | 30.5 | no | resumed from epoch 100; training over all attempts "
             "61.8 s |") in text
     flat = repr(m)

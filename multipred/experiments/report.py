@@ -20,7 +20,7 @@ from multipred.experiments.claims import check_claims
 from multipred.experiments.models import LABELS
 from multipred.experiments.paper import PHYSICAL_RSA, SIM_ROC
 from multipred.experiments.profiles import CONDITIONS
-from multipred.experiments.report_rsa import COND_LABEL, reading_note, rsa_table
+from multipred.experiments.report_rsa import COND_LABEL, paper_fit, reading_note, rsa_table
 
 log = logging.getLogger(__name__)
 
@@ -55,7 +55,8 @@ def build_metrics(*, suite, profile, sets, test_names, metrics, stages, seed, da
         "data": {name: len(ds) for name, ds in sets.items()},
         "test_sets": list(test_names),
         "models": metrics,
-        "paper": {"physical_rsa": PHYSICAL_RSA, "sim_roc": SIM_ROC},
+        "paper": {"physical_rsa": PHYSICAL_RSA, "sim_roc": SIM_ROC,
+                  "rsa_reading_fit": paper_fit(profile.rsa_alpha)},
         "claims": check_claims(metrics, suite, profile.rsa_alpha),
         "stages": {k: _stage_times(v) for k, v in stages.items()},
     }
@@ -103,7 +104,7 @@ def render_markdown(m: dict, figures: list[tuple[str, str]]) -> str:
                "and of the pose RDM; *significant* counts samples with "
                f"p < {m['settings']['rsa_alpha']} and rho > 0. The paper's figures are from its "
                "physical data set (N = 292)."), ""]
-    lines += reading_note(m["settings"]["rsa_alpha"]) + [""]
+    lines += reading_note(m["paper"].get("rsa_reading_fit")) + [""]
 
     def cell(name, c, reading, q):
         v = models[name]["rsa"][c].get(reading, {}).get(q)

@@ -53,13 +53,15 @@ def paper_fit(alpha: float = 0.001) -> dict:
     out = {"rows": len(rows)}
     for label, n in (("per_set", PAPER_SET_N), ("total", PAPER_TOTAL_N)):
         c = rho_critical(n, alpha)
-        out[label] = (c, sum((r > c) == (f > 0.5) for r, f in rows))
+        out[label] = [c, sum((r > c) == (f > 0.5) for r, f in rows)]
     return out
 
 
-def reading_note(alpha: float = 0.001) -> list[str]:
-    """A paragraph saying which reading the paper's numbers fit best, and why."""
-    fit = paper_fit(alpha)
+def reading_note(fit: dict | None) -> list[str]:
+    """A paragraph saying which reading the paper's numbers fit best, and why, from
+    :func:`paper_fit`'s result (``metrics["paper"]["rsa_reading_fit"]``; none: no paragraph)."""
+    if not fit:
+        return []
     (c_set, k_set), (c_tot, k_tot), n = fit["per_set"], fit["total"], fit["rows"]
     return [
         ("Three readings of the paper's \"N = 292\" (REFERENCE.md section 3): `pooled` tests "

@@ -69,7 +69,7 @@ def render_seeds_markdown(m: dict, figures: list) -> str:
         lines.append(f"| {c['text']} | {VERDICT[c['verdict']]} | {c['held_in']} of {c['of']} | "
                      f"{_margin_text(c['margins'])} |")
     lines += ["", "## Place recognition: rowwise RSA", ""]
-    lines += reading_note(m["settings"]["rsa_alpha"]) + [""]
+    lines += reading_note(m["paper"].get("rsa_reading_fit")) + [""]
 
     def cell(name, c, reading, q):
         return fmt_across(acr["models"][name].get(f"rsa/{c}/{reading}/{q}"),
