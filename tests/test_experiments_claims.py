@@ -91,7 +91,6 @@ def test_every_number_in_the_report_is_in_the_metrics():
                                         "resumed_from_epoch": 100,
                                         "train_seconds_all_attempts": 61.75}}}
     from multipred.experiments.paper import PHYSICAL_RSA, SIM_ROC
-
     from multipred.experiments.report_rsa import paper_fit
 
     m["paper"] = {"physical_rsa": PHYSICAL_RSA, "sim_roc": SIM_ROC,
