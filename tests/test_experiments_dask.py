@@ -58,6 +58,13 @@ def test_seeds_layout_and_summary(serial):
     report = (out / "report.md").read_text()
     assert "held in" in report and "seed-1/report.md" in report
     assert (out / "figures" / "claims_over_seeds.png").stat().st_size > 1000
+    from multipred.experiments import RunResults
+
+    r = RunResults(out)
+    assert r.seeds == SEEDS and r.models == ["multipred", "random"]
+    assert r.seed(1).metrics["run"]["seed"] == 1
+    with pytest.raises(ValueError, match="not one of"):
+        r.seed(7)
 
 
 @pytest.mark.slow

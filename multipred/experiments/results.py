@@ -39,7 +39,21 @@ class RunResults:
         return max(found, key=lambda p: (p / MARKER).stat().st_mtime)
 
     @property
+    def seeds(self) -> list[int] | None:
+        """The seeds of a run over several seeds (``--seeds``), else ``None``."""
+        return self.metrics.get("seeds")
+
+    def seed(self, s: int) -> RunResults:
+        """The complete run of seed ``s`` inside a run over several seeds."""
+        if not self.seeds or s not in self.seeds:
+            raise ValueError(f"{self.out}: seed {s!r} is not one of this run's seeds "
+                             f"({self.seeds})")
+        return RunResults(self.out / f"seed-{s}")
+
+    @property
     def models(self) -> list[str]:
+        if "models" not in self.metrics and self.seeds:
+            return list(self.metrics["across_seeds"]["models"])
         return list(self.metrics["models"])
 
     @property
