@@ -134,3 +134,16 @@ def test_missing_dask_is_one_line_naming_the_extra(monkeypatch, capsys):
     assert main(["reproduce", "--workers", "2", "--out", "/nonexistent/never", "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "pip install 'multipred[dask]'" in err
+
+
+def test_cli_passes_seeds_and_workers(monkeypatch, tmp_path):
+    pytest.importorskip("distributed")
+    from multipred.cli import main
+    from multipred.experiments import runner
+
+    seen = {}
+    monkeypatch.setattr(runner, "reproduce", lambda *a, **k: seen.update(k))
+    assert main(["reproduce", "--seeds", "0", "1", "2", "--workers", "2", "--out",
+                 str(tmp_path), "--quiet"]) == 0
+    assert seen["seeds"] == [0, 1, 2] and seen["workers"] == 2 and seen["scheduler"] is None
+    assert main(["reproduce", "--workers", "0", "--out", str(tmp_path), "--quiet"]) == 2
