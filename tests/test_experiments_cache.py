@@ -99,3 +99,13 @@ def test_damaged_artefact_is_recomputed(tmp_path, damage):
     # intact now: reused, silently verified
     third = StageCache(tmp_path, log=None).run("a", {}, _stage_writing(calls))
     assert third.reused and calls == [1, 1]
+
+
+def test_record_without_checksums_is_reused_with_a_note(tmp_path):
+    res = StageCache(tmp_path, log=None).run("a", {}, _stage_writing([]))
+    info = json.loads((res.path / MARKER).read_text())
+    del info["artefacts"]  # as an older multipred wrote it
+    (res.path / MARKER).write_text(json.dumps(info))
+    lines = []
+    again = StageCache(tmp_path, log=lines.append).run("a", {}, _stage_writing([]))
+    assert again.reused and "reused unverified" in lines[0]

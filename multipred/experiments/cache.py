@@ -48,7 +48,8 @@ class StageResult:
     """What a stage left: its folder, key, whether it was reused, its wall time and summary.
 
     ``note`` says why a stage that had finished before was computed again (e.g. an artefact
-    whose checksum no longer matches), or is empty.
+    whose checksum no longer matches) or was reused without a check (a record without
+    checksums), or is empty.
     """
 
     name: str
@@ -135,7 +136,7 @@ def _reusable(folder: Path, key: str) -> tuple[dict | None, str]:
         return None, "its record belongs to another key; computing it again"
     records = info.get("artefacts")
     if records is None:  # written before checksums were recorded
-        return info, ""
+        return info, "its record has no checksums (an older multipred wrote it); reused unverified"
     why = verify_artefacts(folder, records)
     if why:
         return None, f"{why}; computing the stage again"
@@ -158,7 +159,7 @@ def run_stage(root, name: str, key: str, fn: Callable[[Path], dict | None], *,
         info, note = _reusable(folder, key)
         if info is not None:
             return StageResult(name, key, folder, True, float(info.get("seconds", 0.0)),
-                               info.get("summary") or {})
+                               info.get("summary") or {}, note)
         if folder.exists():  # half-written, corrupted or foreign: start it afresh
             shutil.rmtree(folder)
         # the work folder of an interrupted attempt is kept: it belongs to the same key (same

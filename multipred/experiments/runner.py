@@ -124,8 +124,10 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
 
     graph = []
     for s in seeds:
+        # absolute paths: a worker of an existing cluster may start in another folder
         graph += seed_graph(suite=suite, profile=prof, seed=s, models=models,
-                            root=folders[s] / "stages", data_dir=data,
+                            root=(folders[s] / "stages").resolve(),
+                            data_dir=None if data is None else data.resolve(),
                             prefix="" if single else f"seed-{s}/", progress=not quiet)
     if workers is None and scheduler is None:
         results = run_serial(graph, log=say)
