@@ -77,5 +77,8 @@ def reading_note(fit: dict | None) -> list[str]:
         f"rho = {c_tot:.3f} and {k_tot} of {n} agree. So the paper's significance was tested at "
         f"N = {PAPER_TOTAL_N}; of the two readings that do that, `pooled_total_n` is the one "
         "whose RDMs are per set, as in the authors' published figure script, so it fits best. "
-        "The per-set figures (paper figure 6) use each set's own n."),
+        "The per-set figures (paper figure 6) use each set's own n. Fitting the paper is not "
+        "being right: a per-set rho rests on one row of its set's RDM, so testing it at the "
+        "total N overstates its significance, the more the smaller the sets; the random "
+        "control's row shows by how much."),
     ]
