@@ -31,6 +31,9 @@ def test_every_artefact_exists(run_dir):
     for name, m in metrics["models"].items():
         assert set(m["rsa"]) == {"both", "visual", "tactile"}, name
         assert len(m["rsa"]["both"]["sets"]) == 6, name
+        for cond in m["rsa"].values():  # the three readings of RSA over all test sets
+            for reading in ("pooled", "all_sets", "pooled_total_n"):
+                assert cond[reading]["n"] == 120 and -1 <= cond[reading]["mean_rho"] <= 1
     for name in ("multipred", "jmvae-zero", "jmvae-kl"):
         assert metrics["models"][name]["reconstruction"]["visual"]["tactile"]["mean_mse"] >= 0
     assert "roc_2_3" in metrics["models"]["multipred"]
