@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from multipred import MultiPredNet
-from multipred.pcn._ops import get_ops
-from multipred.pcn.model import _State, _Workspace
+from multipred.pcn.engine import Engine
+from multipred.pcn.engine import State as _State
 
 LEAK = 0.2
 
@@ -226,10 +226,9 @@ def test_cause_gradients_match_finite_differences(activation):
     rng = np.random.default_rng(0)
     st = _random_state(net, 3, rng)
     before = _State({m: [c.copy() for c in cs] for m, cs in st.c.items()}, st.z.copy())
-    ops = get_ops("numba")
-    ws = _Workspace(net, 3)
-    WT, WzT = net._transposes(ops, 3)
-    net._step(ops, st, X, ws, WT, WzT, list(mods))  # lr = 1: c_new = c - g
+    engine = Engine(net, backend="numba")
+    ws = engine.workspace(3)
+    engine.step(st, X, ws, list(mods))  # lr = 1: c_new = c - g
 
     def energy(s):
         return net.energy(X, {"causes": s.c, "latent": s.z})
@@ -268,12 +267,12 @@ def test_weight_gradients_match_finite_differences():
     rng = np.random.default_rng(1)
     st = _random_state(net, 4, rng)
     causes = {"causes": st.c, "latent": st.z}
-    ops = get_ops("numpy")
-    ws = _Workspace(net, 4)
+    engine = Engine(net, backend="numpy")
+    ws = engine.workspace(4)
     W_before = {m: [w.copy() for w in ws_] for m, ws_ in net.weights.items()}
     Wz_before = {m: w.copy() for m, w in net.latent_weights.items()}
-    net._errors(ops, st, X, ws, *net._transposes(ops, 4), False)
-    net._weight_update(ops, st, ws, *net._transposes(ops, 4))  # lr = 1: W_new = W - G
+    engine.errors(st, X, ws, False)
+    engine.weight_update(st, ws)  # lr = 1: W_new = W - G
     G = {m: [W_before[m][l] - net.weights[m][l] for l in range(2)] for m in mods}
     Gz = {m: Wz_before[m] - net.latent_weights[m] for m in mods}
     eps = 1e-6

@@ -41,7 +41,8 @@ def save_model(net, path, *, include_training_state=True):
 
 def load_model(path):
     """Read a model written by :func:`save_model`, checking every field and shape."""
-    from multipred.pcn.model import MultiPredNet, _State
+    from multipred.pcn.engine import State
+    from multipred.pcn.model import MultiPredNet
 
     header, arrays = load_npz(path, expected_format=FORMAT, max_version=FORMAT_VERSION)
     try:
@@ -94,7 +95,7 @@ def load_model(path):
                    for i, m in enumerate(names)}
     net.latent_weights = {m: np.array(arrays[f"Wz_{i}"]) for i, m in enumerate(names)}
     if has_train:
-        net._train = _State({m: [np.array(arrays[f"C_{i}_{l}"])
+        net._train = State({m: [np.array(arrays[f"C_{i}_{l}"])
                                  for l in range(len(net.modalities[m]))]
                              for i, m in enumerate(names)}, np.array(arrays["Z"]))
     net.history_ = history

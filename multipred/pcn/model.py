@@ -24,7 +24,8 @@ from multipred._validation import (
     check_positive_int,
     n_samples,
 )
-from multipred.pcn._ops import BACKENDS, SMALL_BATCH, get_ops, numba_threads
+from multipred.pcn._ops import BACKENDS, numba_threads
+from multipred.pcn.engine import DEFAULT_TOL, REFERENCE_TOL, Engine, State, criteria  # noqa: F401
 
 log = logging.getLogger(__name__)
 
@@ -34,53 +35,11 @@ PAPER_WEIGHT_LR = {"visual": 1e-4, "tactile": 1e-3, "latent": 1e-4}
 DEFAULT_CAUSE_LR = 4e-4
 DEFAULT_WEIGHT_LR = 1e-4
 
-#: the authors' test-time criteria on per-sample MEAN squared errors: module layers input side
-#: first, then the latent -> top error of that modality
-REFERENCE_TOL = {"visual": (1e-3, 1e-3, 1e-3), "tactile": (1e-4, 2e-3, 3e-3)}
-#: criterion for layers the paper gives none for (other modality names or depths)
-DEFAULT_TOL = 1e-3
-
 ACTIVATIONS = ("leaky_relu", "relu")
 
 
 class TrainingDivergedError(ValueError):
     """The energy became non-finite during :meth:`MultiPredNet.fit`; lower a learning rate."""
-
-
-class _State:
-    """Causes of a batch: ``c[m][l]`` ``(B, n_l)`` per modality and layer, and ``z`` ``(B, K)``."""
-
-    __slots__ = ("c", "z")
-
-    def __init__(self, c, z):
-        self.c = c
-        self.z = z
-
-    def take(self, keep):
-        return _State({m: [x[keep] for x in cs] for m, cs in self.c.items()}, self.z[keep])
-
-
-class _Workspace:
-    """Pre-allocated per-batch-size buffers for one inference step."""
-
-    def __init__(self, net, B):
-        dt = net._dtype
-        self.B = B
-        self.a, self.e, self.dd, self.sse, self.back = {}, {}, {}, {}, {}
-        for m, sizes in net._sizes.items():
-            widths = [net.input_dims_[m]] + list(sizes[:-1])
-            self.a[m] = [np.empty((B, w), dt) for w in widths]
-            self.e[m] = [np.empty((B, w), dt) for w in widths]
-            self.dd[m] = [np.empty((B, w), dt) for w in widths]
-            self.sse[m] = [np.empty(B, np.float64) for _ in widths]
-            self.back[m] = [np.empty((B, s), dt) for s in sizes]
-        K = net.latent
-        self.az = {m: np.empty((B, s[-1]), dt) for m, s in net._sizes.items()}
-        self.ez = {m: np.empty((B, s[-1]), dt) for m, s in net._sizes.items()}
-        self.ddz = {m: np.empty((B, s[-1]), dt) for m, s in net._sizes.items()}
-        self.ssez = {m: np.empty(B, np.float64) for m in net._sizes}
-        self.backz = {m: np.empty((B, K), dt) for m in net._sizes}
-        self.backz_sum = np.empty((B, K), dt)
 
 
 class MultiPredNet:
@@ -179,7 +138,7 @@ class MultiPredNet:
         self.input_dims_ = None
         self.history_ = []
         self.n_iter_ = None
-        self._train = None  # per-sample training causes (a _State over the training set)
+        self._train = None  # per-sample training causes (a State over the training set)
 
     # ------------------------------------------------------------------ configuration
     @property
@@ -273,65 +232,11 @@ class MultiPredNet:
             W = np.array(W, dtype=self._dtype, order="C")
         return W
 
-    def _transposes(self, ops, batch):
-        """Transposed copies of the weights the Numba forward kernel reads (None elsewhere)."""
-        WT, WzT = {}, {}
-        for m in self.modalities:
-            WT[m] = [np.ascontiguousarray(W.T) if ops.needs_transpose
-                     and ops.use_kernel(batch, W) else None for W in self.weights[m]]
-            Wz = self.latent_weights[m]
-            WzT[m] = (np.ascontiguousarray(Wz.T) if ops.needs_transpose
-                      and ops.use_kernel(batch, Wz) else None)
-        return WT, WzT
-
-    # ------------------------------------------------------------------ one inference step
     def _new_state(self, B):
         v = self._dtype.type(self.cause_init)
         c = {m: [np.full((B, s), v, self._dtype) for s in sizes]
              for m, sizes in self.modalities.items()}
-        return _State(c, np.full((B, self.latent), v, self._dtype))
-
-    def _errors(self, ops, st, x, ws, WT, WzT, with_back):
-        """All prediction errors (and back-projections) of the current state; nothing moves."""
-        slope = self._dtype.type(self._slope)
-        for m, sizes in self.modalities.items():
-            Ws = self.weights[m]
-            cs = st.c[m]
-            for i in range(len(sizes)):
-                target = x[m] if i == 0 else cs[i - 1]
-                ops.forward(cs[i], Ws[i], WT[m][i], ws.a[m][i])
-                ops.act_error(ws.a[m][i], target, slope, ws.e[m][i], ws.dd[m][i], ws.sse[m][i])
-                if with_back:
-                    ops.back(ws.dd[m][i], Ws[i], ws.back[m][i])
-            Wz = self.latent_weights[m]
-            ops.forward(st.z, Wz, WzT[m], ws.az[m])
-            ops.act_error(ws.az[m], cs[-1], slope, ws.ez[m], ws.ddz[m], ws.ssez[m])
-            if with_back:
-                ops.back(ws.ddz[m], Wz, ws.backz[m])
-
-    def _update(self, ops, st, ws, present):
-        """Move every layer at once from the gradients held in ``ws``."""
-        dt = self._dtype.type
-        for m, sizes in self.modalities.items():
-            lr = dt(self._cause_lr[m])
-            cs = st.c[m]
-            for i in range(len(sizes)):
-                above = ws.e[m][i + 1] if i + 1 < len(sizes) else ws.ez[m]
-                ops.update_causes(cs[i], lr, ws.back[m][i], above)
-        acc = ws.backz_sum
-        first = True
-        for m in present:
-            if first:
-                acc[...] = ws.backz[m]
-                first = False
-            else:
-                acc += ws.backz[m]
-        if not first:
-            ops.update_latent(st.z, dt(self._cause_lr["latent"]), acc)
-
-    def _step(self, ops, st, x, ws, WT, WzT, present):
-        self._errors(ops, st, x, ws, WT, WzT, True)
-        self._update(ops, st, ws, present)
+        return State(c, np.full((B, self.latent), v, self._dtype))
 
     # ------------------------------------------------------------------ training
     def fit(self, data, epochs=200, batch_size=10, inference_steps=20, shuffle=True,
@@ -393,18 +298,15 @@ class MultiPredNet:
                 log.info("fit: %d samples instead of %d; training causes restart at %g",
                          n, self._train.z.shape[0], self.cause_init)
             self._train = self._new_state(n)
-        ops = get_ops(self.backend)
+        engine = Engine(self)
         B = min(batch_size, n)
-        WT, WzT = self._transposes(ops, B)
         bar = _progress_bar(range(epochs), enable=progress, desc="MultiPredNet fit",
                             unit="epoch")
         with numba_threads(self.n_threads):
-            self._fit_epochs(bar, ops, X, n, B, WT, WzT, inference_steps, shuffle)
+            self._fit_epochs(bar, engine, X, n, B, inference_steps, shuffle)
         return self
 
-    def _fit_epochs(self, bar, ops, X, n, B, WT, WzT, inference_steps, shuffle):
-        spaces = {}
-        present = list(self.modalities)
+    def _fit_epochs(self, bar, engine, X, n, B, inference_steps, shuffle):
         for _ in bar:
             snapshot = self._snapshot()
             order = self._rng.permutation(n) if shuffle else np.arange(n)
@@ -412,37 +314,21 @@ class MultiPredNet:
             with np.errstate(over="ignore", invalid="ignore"):
                 for b0 in range(0, n, B):
                     idx = order[b0:b0 + B]
-                    nb = idx.shape[0]
-                    ws = spaces.get(nb) or spaces.setdefault(nb, _Workspace(self, nb))
-                    st = _State({m: [c[idx] for c in cs] for m, cs in self._train.c.items()},
-                                self._train.z[idx])
+                    ws = engine.workspace(idx.shape[0])
+                    st = self._train.take(idx)
                     x = {m: X[m][idx] for m in self.modalities}
-                    for _s in range(inference_steps):
-                        self._step(ops, st, x, ws, WT, WzT, present)
-                    self._errors(ops, st, x, ws, WT, WzT, False)
+                    engine.train_minibatch(st, x, ws, inference_steps)
                     self._check_finite(ws, snapshot)
                     for m in self.modalities:
                         for i, sse in enumerate(ws.sse[m]):
                             sums[m][i] += sse.sum()
                         sums[m][-1] += ws.ssez[m].sum()
-                    self._weight_update(ops, st, ws, WT, WzT)
-                    for m, cs in st.c.items():
-                        for tr, c in zip(self._train.c[m], cs):
-                            tr[idx] = c
-                    self._train.z[idx] = st.z
+                    engine.weight_update(st, ws)
+                    self._train.put(idx, st)
             self._check_weights_finite(snapshot)
             self._record_epoch(sums, n)
             if hasattr(bar, "set_postfix"):
                 bar.set_postfix(energy=f"{self.history_[-1]['energy']:.4g}")
-
-    def _weight_update(self, ops, st, ws, WT, WzT):
-        dt = self._dtype.type
-        for m, Ws in self.weights.items():
-            lr = dt(self._weight_lr[m])
-            for i, W in enumerate(Ws):
-                ops.weight_step(W, lr, st.c[m][i], ws.dd[m][i], WT[m][i])
-            ops.weight_step(self.latent_weights[m], dt(self._weight_lr["latent"]), st.z,
-                            ws.ddz[m], WzT[m])
 
     def _record_epoch(self, sums, n):
         mse = {}
@@ -457,8 +343,7 @@ class MultiPredNet:
     def _snapshot(self):
         return ({m: [W.copy() for W in Ws] for m, Ws in self.weights.items()},
                 {m: W.copy() for m, W in self.latent_weights.items()},
-                _State({m: [c.copy() for c in cs] for m, cs in self._train.c.items()},
-                       self._train.z.copy()),
+                self._train.copy(),
                 copy.deepcopy(self._rng.bit_generator.state), len(self.history_))
 
     def _restore(self, snapshot):
@@ -505,37 +390,6 @@ class MultiPredNet:
                 self._diverged(snapshot, m, "latent")
 
     # ------------------------------------------------------------------ inference
-    def _criteria(self, tol):
-        """Per modality: criteria for each module layer then for latent -> top."""
-        if isinstance(tol, str):
-            if tol != "reference":
-                raise ValueError(f"tol must be 'reference', a number >= 0 or a dict, got {tol!r}")
-            out = {}
-            for m, sizes in self.modalities.items():
-                ref = REFERENCE_TOL.get(m)
-                if ref is not None and len(ref) == len(sizes) + 1:
-                    out[m] = np.array(ref, dtype=np.float64)
-                else:
-                    out[m] = np.full(len(sizes) + 1, DEFAULT_TOL)
-            return out
-        if isinstance(tol, Mapping):
-            out = {}
-            for m, sizes in self.modalities.items():
-                if m not in tol:
-                    raise ValueError(f"tol dict must give criteria for every modality "
-                                     f"{list(self.modalities)}; missing {m!r}")
-                v = np.asarray(tol[m], dtype=np.float64).reshape(-1)
-                if v.shape != (len(sizes) + 1,) or not np.all(np.isfinite(v)) or np.any(v < 0):
-                    raise ValueError(f"tol[{m!r}] must hold {len(sizes) + 1} finite numbers "
-                                     f">= 0 (module layers, then latent -> top), got {tol[m]!r}")
-                out[m] = v
-            extra = [k for k in tol if k not in self.modalities]
-            if extra:
-                raise ValueError(f"tol has unknown modality name(s) {extra}")
-            return out
-        t = check_positive_float(tol, "tol", allow_zero=True)
-        return {m: np.full(len(s) + 1, t) for m, s in self.modalities.items()}
-
     def _prepare(self, data, name="data"):
         self._checked_weights()
         X = check_data(data, known=self.input_dims_, dtype=self._dtype, name=name)
@@ -549,13 +403,24 @@ class MultiPredNet:
                 full[m] = np.zeros((n, self.input_dims_[m]), self._dtype)
         return full, present, n
 
-    def infer(self, data, max_iter=500, tol="reference", batch_size=256):
+    def infer(self, data, max_iter=500, tol="reference", batch_size=256, init=None):
         """Run test-time inference and return every layer's causes.
 
-        Weights are frozen; every sample's causes restart at ``cause_init`` and follow the same
-        synchronous updates as in training, all samples of a chunk at once, each stopping once
-        it meets the criteria. A missing modality gets zero input; its own layers still update
-        but its latent -> top error is left out of the latent gradient. See :meth:`transform`.
+        Weights are frozen; every sample's causes start at ``cause_init`` (or at ``init``) and
+        follow the same synchronous updates as in training, up to ``batch_size`` samples at
+        once, each stopping once it meets the criteria. A missing modality gets zero input; its
+        own layers still update but its latent -> top error is left out of the latent
+        gradient. See :meth:`transform`.
+
+        Parameters
+        ----------
+        data, max_iter, tol, batch_size
+            As for :meth:`transform`.
+        init : dict, optional
+            Starting causes instead of ``cause_init``, shaped like this method's output:
+            ``"latent"`` ``(n, latent)`` (required) and ``"causes"`` (optional; modality ->
+            list of ``(n, n_l)``, input side first; without it the module causes start at
+            ``cause_init``). Finite values only; the arrays are not modified.
 
         Returns
         -------
@@ -565,77 +430,20 @@ class MultiPredNet:
         """
         max_iter = check_positive_int(max_iter, "max_iter")
         batch_size = check_positive_int(batch_size, "batch_size")
-        crit = self._criteria(tol)
         X, present, n = self._prepare(data)
-        ops = get_ops(self.backend)
-        out = self._new_state(n)
-        n_iter = np.zeros(n, np.int64)
-        conv = np.zeros(n, bool)
-        cache = {}
+        engine = Engine(self)
+        crit = criteria(self, tol)
+        start = None if init is None else engine.state_from(init, n)
         with numba_threads(self.n_threads):
-            for c0 in range(0, n, batch_size):
-                sl = slice(c0, min(n, c0 + batch_size))
-                x = {m: a[sl] for m, a in X.items()}
-                self._infer_chunk(ops, x, present, max_iter, crit, sl, out, n_iter, conv, cache)
+            out, n_iter, conv = engine.infer(X, present, max_iter, crit, batch_size, start)
         if not np.all(np.isfinite(out.z)):
             raise ValueError("inference diverged (non-finite causes); lower cause_lr "
                              f"(now {self._cause_lr})")
         self.n_iter_ = n_iter
         return {"latent": out.z, "causes": out.c, "n_iter": n_iter, "converged": conv}
 
-    def _infer_chunk(self, ops, x, present, max_iter, crit, sl, out, n_iter, conv, cache):
-        B = next(iter(x.values())).shape[0]
-        st = self._new_state(B)
-        active = np.arange(sl.start, sl.stop)
-        check = any(np.any(v > 0) for v in crit.values())
-        spaces = {}
-        for it in range(1, max_iter + 1):
-            b = active.shape[0]
-            ws = spaces.get(b) or spaces.setdefault(b, _Workspace(self, b))
-            small = b <= SMALL_BATCH
-            if small not in cache:
-                cache[small] = self._transposes(ops, b)
-            WT, WzT = cache[small]
-            with np.errstate(over="ignore", invalid="ignore"):
-                self._step(ops, st, x, ws, WT, WzT, present)
-            met = self._met(ws, crit, present) if check else None
-            if it == max_iter:
-                done = np.ones(b, bool)
-            elif met is None or not met.any():
-                continue
-            else:
-                done = met
-            rows = active[done]
-            out.z[rows] = st.z[done]
-            for m, cs in st.c.items():
-                for o, c in zip(out.c[m], cs):
-                    o[rows] = c[done]
-            n_iter[rows] = it
-            if met is not None:
-                conv[rows] = met[done]
-            keep = ~done
-            if not keep.any():
-                break
-            active = active[keep]
-            st = st.take(keep)
-            x = {m: a[keep] for m, a in x.items()}
-
-    def _met(self, ws, crit, present):
-        """Samples whose errors (before this step's update) all meet their criteria."""
-        ok = None
-        for m, sizes in self.modalities.items():
-            cm = crit[m]
-            if m in present:  # a missing modality's own layers are exempt (authors: -inf)
-                widths = [self.input_dims_[m]] + list(sizes[:-1])
-                for i, w in enumerate(widths):
-                    r = ws.sse[m][i] / w < cm[i]
-                    ok = r if ok is None else ok & r
-            r = ws.ssez[m] / sizes[-1] < cm[-1]
-            ok = r if ok is None else ok & r
-        return ok
-
     def transform(self, data, max_iter=500, tol="reference", batch_size=256,
-                  return_info=False):
+                  return_info=False, init=None):
         """Infer the joint latent representation of each sample.
 
         Parameters
@@ -656,13 +464,15 @@ class MultiPredNet:
             Samples inferred together (memory stays bounded for large ``n``).
         return_info : bool
             Also return ``{"n_iter", "converged"}`` per sample.
+        init : dict, optional
+            Starting causes instead of ``cause_init`` (see :meth:`infer`).
 
         Returns
         -------
         Z : ndarray, ``(n, latent)``
         info : dict, only with ``return_info``
         """
-        res = self.infer(data, max_iter=max_iter, tol=tol, batch_size=batch_size)
+        res = self.infer(data, max_iter=max_iter, tol=tol, batch_size=batch_size, init=init)
         if return_info:
             return res["latent"], {"n_iter": res["n_iter"], "converged": res["converged"]}
         return res["latent"]
@@ -719,11 +529,11 @@ class MultiPredNet:
         if causes is None:
             st = self._new_state(n)
         else:
-            st = _State({m: [np.asarray(c, self._dtype) for c in causes["causes"][m]]
+            st = State({m: [np.asarray(c, self._dtype) for c in causes["causes"][m]]
                          for m in self.modalities}, np.asarray(causes["latent"], self._dtype))
-        ops = get_ops("numpy")
-        ws = _Workspace(self, n)
-        self._errors(ops, st, X, ws, *self._transposes(ops, n), False)
+        engine = Engine(self, backend="numpy")
+        ws = engine.workspace(n)
+        engine.errors(st, X, ws, False)
         total = 0.0
         for m in self.modalities:
             total += sum(float(s.sum()) for s in ws.sse[m]) + float(ws.ssez[m].sum())
