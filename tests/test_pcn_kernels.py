@@ -114,3 +114,73 @@ def test_models_on_both_backends_agree_in_float32():
         Z.append(net.transform(data, max_iter=50, tol=0, batch_size=7))
         assert Z[-1].dtype == np.float32
     assert np.allclose(Z[0], Z[1], rtol=1e-3, atol=1e-4)
+
+
+FUSED_SHAPES = [(1, 1, 1), (3, 7, 5), (5, 8, 513), (10, 37, 1030), (12, 33, 64), (7, 3, 9)]
+
+
+def _fused_inputs(dtype, shape, seed):
+    B, K, J = shape
+    rng = np.random.default_rng(seed)
+    return (rng.standard_normal((K, J)).astype(dtype), rng.standard_normal((B, J)).astype(dtype),
+            rng.standard_normal((B, K)).astype(dtype), rng.standard_normal((B, K)).astype(dtype))
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("shape", FUSED_SHAPES)
+def test_cause_pass(dtype, shape):
+    from multipred.pcn import _fused_kernels
+    B, K, J = shape
+    W, dd, c, e_above = _fused_inputs(dtype, shape, B + K + J)
+    outs = []
+    for fn in (_fused_kernels.cause_pass, _numpy_ops.cause_pass):
+        cc, back, a = c.copy(), np.empty((B, K), dtype), np.empty((B, J), dtype)
+        fn(W, dd, cc, dtype(0.05), e_above, back, a, np.empty((4, B, J), dtype))
+        outs.append((cc, back, a))
+    (c1, b1, a1), (c2, b2, a2) = outs
+    assert b1.dtype == c1.dtype == a1.dtype == dtype
+    scale = np.abs(dd).sum(axis=1)[:, None] * np.abs(W).max()
+    assert np.all(np.abs(b1 - b2) <= tol(dtype) * scale)
+    assert np.allclose(c1, c2, rtol=tol(dtype), atol=tol(dtype) * scale.max())
+    assert np.allclose(c2, c - 0.05 * (2 * e_above - 2 * (dd @ W.T)), atol=1e-4)
+    assert np.allclose(a1, a2, rtol=tol(dtype), atol=tol(dtype) * np.abs(c2).sum() * np.abs(W).max())
+    assert np.allclose(a2, c2 @ W, atol=1e-4)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("shape", FUSED_SHAPES)
+def test_rank_forward_and_forward_rows(dtype, shape):
+    from multipred.pcn import _fused_kernels
+    B, K, J = shape
+    W, dd, c, c_next = _fused_inputs(dtype, shape, 7 * B + K + J)
+    c_next = c_next[: max(1, B - 1)]  # the next minibatch may be smaller
+    W1, W2 = W.copy(), W.copy()
+    a1 = np.empty((c_next.shape[0], J), dtype)
+    a2 = np.empty_like(a1)
+    parts = np.empty((4, c_next.shape[0], J), dtype)
+    _fused_kernels.rank_forward(W1, dtype(0.3), c, dd, c_next, a1, parts)
+    _numpy_ops.rank_forward(W2, dtype(0.3), c, dd, c_next, a2)
+    assert np.allclose(W1, W2, rtol=tol(dtype), atol=10 * tol(dtype) * max(1, B))
+    assert np.allclose(W2, W + 0.3 * c.T @ dd, atol=1e-4)
+    big = tol(dtype) * (np.abs(c_next).sum(axis=1)[:, None] * np.abs(W2).max() + 1)
+    assert np.all(np.abs(a1 - a2) <= 10 * big)
+    assert np.allclose(a2, c_next @ W2, atol=1e-3)
+    f1, f2 = np.empty_like(a1), np.empty_like(a1)
+    _fused_kernels.forward_rows(c_next, W2, f1, parts)
+    _numpy_ops.forward_rows(c_next, W2, f2)
+    assert np.all(np.abs(f1 - f2) <= 10 * big)
+
+
+def test_fused_results_do_not_depend_on_threads():
+    from multipred.pcn import _fused_kernels
+    from multipred.pcn._ops import numba_threads
+    W, dd, c, e_above = _fused_inputs(np.float32, (10, 41, 700), 0)
+    res = []
+    for th in (1, 2):
+        with numba_threads(th):
+            cc, back, a = c.copy(), np.empty((10, 41), np.float32), np.empty((10, 700), np.float32)
+            _fused_kernels.cause_pass(W, dd, cc, np.float32(0.1), e_above, back, a,
+                                      np.empty((4, 10, 700), np.float32))
+            res.append((cc, back, a))
+    for x, y in zip(*res):
+        assert np.array_equal(x, y)

@@ -115,10 +115,13 @@ def oracle_infer(X, W, Wz, lr_c, crit, max_iter, present, init=0.1, leak=LEAK):
     return np.array(Zs), np.array(iters)
 
 
-def small_problem(seed=0, n=23):
+def small_problem(seed=0, n=23, wide=False):
+    """Tiny shapes; ``wide``: a visual layer large enough (37 x 150) for the Numba backend's
+    fused small-batch kernels (several row blocks, an odd leftover row)."""
     rng = np.random.default_rng(seed)
-    X = {"visual": rng.uniform(0, 1, (n, 12)), "tactile": rng.uniform(0, 1, (n, 7))}
-    mods = {"visual": [9, 5], "tactile": [6, 4]}
+    dv = 150 if wide else 12
+    X = {"visual": rng.uniform(0, 1, (n, dv)), "tactile": rng.uniform(0, 1, (n, 7))}
+    mods = {"visual": [37 if wide else 9, 5], "tactile": [6, 4]}
     return X, mods
 
 
@@ -132,11 +135,15 @@ def rel(a, b):
 
 @pytest.mark.parametrize("backend", ["numba", "numpy"])
 @pytest.mark.parametrize("shuffle", [False, True])
-def test_training_matches_oracle_float64(backend, shuffle):
-    X, mods = small_problem()
+@pytest.mark.parametrize("wide", [False, True])
+def test_training_matches_oracle_float64(backend, shuffle, wide):
+    X, mods = small_problem(wide=wide)
     net = MultiPredNet(mods, latent=3, cause_lr=RATES_C, weight_lr=RATES_W, dtype="float64",
                        seed=5, backend=backend)
-    net.initialize({"visual": 12, "tactile": 7})
+    net.initialize({m: a.shape[1] for m, a in X.items()})
+    if wide and backend == "numba":
+        from multipred.pcn.engine import Engine
+        assert Engine(net).fused(5, "visual", 0) and Engine(net).fused(3, "visual", 0)
     W0 = {m: [w.copy() for w in ws] for m, ws in net.weights.items()}
     Wz0 = {m: w.copy() for m, w in net.latent_weights.items()}
     epochs, n = 3, 23
@@ -160,13 +167,14 @@ def test_training_matches_oracle_float64(backend, shuffle):
 
 @pytest.mark.parametrize("backend", ["numba", "numpy"])
 @pytest.mark.parametrize("present", [("visual", "tactile"), ("visual",), ("tactile",)])
-def test_inference_matches_oracle_with_reference_criteria(backend, present):
-    X, mods = small_problem(1, n=9)
+@pytest.mark.parametrize("wide", [False, True])
+def test_inference_matches_oracle_with_reference_criteria(backend, present, wide):
+    X, mods = small_problem(1, n=9, wide=wide)
     net = MultiPredNet(mods, latent=3, cause_lr=RATES_C, weight_lr=RATES_W, dtype="float64",
                        seed=2, backend=backend)
     net.fit(X, epochs=4, batch_size=3, inference_steps=5, progress=False)
     # order: visual l0, l1, tactile l0, l1, latent->visual, latent->tactile (met mid-way)
-    crit = [0.4, 0.12, 0.2, 0.08, 0.08, 0.08]
+    crit = [0.2 if wide else 0.4, 0.06 if wide else 0.12, 0.2, 0.08, 0.08, 0.08]
     tol = {"visual": crit[0:2] + [crit[4]], "tactile": crit[2:4] + [crit[5]]}
     data = {m: X[m] for m in present}
     Z, info = net.transform(data, max_iter=60, tol=tol, return_info=True, batch_size=4)

@@ -63,3 +63,21 @@ def layer_mse(sse, width):
 def rank_update(W, alpha, c, dd):
     """``W += alpha * c.T @ dd`` in place."""
     W += alpha * (c.T @ dd)
+
+
+def cause_pass(W, dd, c, lr, e_above, back, a_next, parts=None):
+    """Twin of the fused kernel: ``back = dd @ W.T``; ``c`` moves; ``a_next = c @ W``."""
+    np.matmul(dd, W.T, out=back)
+    update_causes(c, lr, back, e_above)
+    np.matmul(c, W, out=a_next)
+
+
+def rank_forward(W, alpha, c, dd, c_next, a_next, parts=None):
+    """Twin of the fused kernel: ``W += alpha c.T @ dd``, then ``a_next = c_next @ W``."""
+    rank_update(W, alpha, c, dd)
+    np.matmul(c_next, W, out=a_next)
+
+
+def forward_rows(c, W, a, parts=None):
+    """Twin of the kernel: ``a = c @ W``."""
+    np.matmul(c, W, out=a)

@@ -29,6 +29,8 @@ class NumpyOps:
 
     name = "numpy"
     needs_transpose = False
+    #: module layers of small batches run on the fused kernels of ``_fused_kernels``
+    fused = False
 
     def use_kernel(self, batch, W):
         return False
@@ -56,6 +58,7 @@ class NumbaOps(NumpyOps):
 
     name = "numba"
     needs_transpose = True
+    fused = True
 
     def use_kernel(self, batch, W):
         return batch <= SMALL_BATCH and W.size >= SMALL_PRODUCT

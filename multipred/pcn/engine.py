@@ -34,6 +34,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from multipred._validation import check_positive_float
+from multipred.pcn import _fused_kernels, _kernels
 from multipred.pcn._ops import SMALL_BATCH, get_ops
 
 #: the authors' test-time criteria on per-sample MEAN squared errors: module layers input side
@@ -44,20 +45,29 @@ DEFAULT_TOL = 1e-3
 
 
 class State:
-    """Causes of a batch: ``c[m][l]`` ``(B, n_l)`` per modality and layer, and ``z`` ``(B, K)``."""
+    """Causes of a batch: ``c[m][l]`` ``(B, n_l)`` per modality and layer, and ``z`` ``(B, K)``.
 
-    __slots__ = ("c", "z")
+    ``pred`` caches, for the layers that the fused kernels handle, the product
+    ``c[m][l] @ W[m][l]`` of the current causes (computed by the previous step while it had the
+    weights in cache). Change causes only through :meth:`put` (which drops the cache) or build
+    a new state; writing into ``c`` or ``z`` directly leaves a stale cache behind.
+    """
 
-    def __init__(self, c, z):
+    __slots__ = ("c", "pred", "z")
+
+    def __init__(self, c, z, pred=None):
         self.c = c
         self.z = z
+        self.pred = {} if pred is None else pred
 
     def take(self, keep):
         """A new state with the rows ``keep`` (boolean mask or indices)."""
-        return State({m: [x[keep] for x in cs] for m, cs in self.c.items()}, self.z[keep])
+        return State({m: [x[keep] for x in cs] for m, cs in self.c.items()}, self.z[keep],
+                     {k: a[keep] for k, a in self.pred.items()})
 
     def copy(self):
-        return State({m: [x.copy() for x in cs] for m, cs in self.c.items()}, self.z.copy())
+        return State({m: [x.copy() for x in cs] for m, cs in self.c.items()}, self.z.copy(),
+                     {k: a.copy() for k, a in self.pred.items()})
 
     def put(self, rows, other, src=slice(None)):
         """Write ``other``'s rows ``src`` into this state's rows ``rows``."""
@@ -65,6 +75,7 @@ class State:
         for m, cs in self.c.items():
             for o, c in zip(cs, other.c[m]):
                 o[rows] = c[src]
+        self.pred = {}
 
 
 class Workspace:
@@ -88,6 +99,14 @@ class Workspace:
         self.ssez = {m: np.empty(B, np.float64) for m in net.modalities}
         self.backz = {m: np.empty((B, K), dt) for m in net.modalities}
         self.backz_sum = np.empty((B, K), dt)
+        self.parts = {}  # width -> (CHUNKS, B, width) scratch of the fused kernels
+
+    def scratch(self, width):
+        p = self.parts.get(width)
+        if p is None:
+            p = self.parts[width] = np.empty((_fused_kernels.CHUNKS, self.B, width),
+                                             self.e[next(iter(self.e))][0].dtype)
+        return p
 
 
 def criteria(net, tol):
@@ -164,12 +183,26 @@ class Engine:
             WT, WzT = {}, {}
             for m in self.modalities:
                 WT[m] = [np.ascontiguousarray(W.T) if ops.needs_transpose
-                         and ops.use_kernel(batch, W) else None for W in self.weights[m]]
+                         and ops.use_kernel(batch, W) and not ops.fused else None
+                         for W in self.weights[m]]
                 Wz = self.latent_weights[m]
                 WzT[m] = (np.ascontiguousarray(Wz.T) if ops.needs_transpose
                           and ops.use_kernel(batch, Wz) else None)
             self._transposed[small] = (WT, WzT)
         return self._transposed[small]
+
+    def fused(self, B, m, i):
+        """Whether layer ``i`` of ``m`` runs on the fused kernels at batch ``B``."""
+        return self.ops.fused and self.ops.use_kernel(B, self.weights[m][i])
+
+    def prediction(self, st, m, i, ws):
+        """``c[m][i] @ W[m][i]`` for a fused layer: the state's cache, computed if missing."""
+        a = st.pred.get((m, i))
+        if a is None:
+            c, W = st.c[m][i], self.weights[m][i]
+            a = st.pred[(m, i)] = np.empty((c.shape[0], W.shape[1]), self.dtype)
+            _fused_kernels.forward_rows(c, W, a, ws.scratch(W.shape[1]))
+        return a
 
     def workspace(self, B):
         """The (cached) workspace for a batch of ``B`` rows."""
@@ -243,12 +276,17 @@ class Engine:
     def errors(self, st, x, ws, with_back=True):
         """All prediction errors (and back-projections) of the current state; nothing moves."""
         ops, slope = self.ops, self.slope
-        WT, WzT = self.transposes(st.z.shape[0])
+        B = st.z.shape[0]
+        WT, WzT = self.transposes(B)
         for m, sizes in self.modalities.items():
             Ws = self.weights[m]
             cs = st.c[m]
             for i in range(len(sizes)):
                 target = x[m] if i == 0 else cs[i - 1]
+                if self.fused(B, m, i):  # back-projection done by the fused update
+                    a = self.prediction(st, m, i, ws)
+                    ops.act_error(a, target, slope, ws.e[m][i], ws.dd[m][i], ws.sse[m][i])
+                    continue
                 ops.forward(cs[i], Ws[i], WT[m][i], ws.a[m][i])
                 ops.act_error(ws.a[m][i], target, slope, ws.e[m][i], ws.dd[m][i], ws.sse[m][i])
                 if with_back:
@@ -262,12 +300,18 @@ class Engine:
     def update(self, st, ws, present):
         """Move every layer at once from the gradients held in ``ws`` (synchronous update)."""
         ops = self.ops
+        B = st.z.shape[0]
         for m, sizes in self.modalities.items():
             lr = self.cause_lr[m]
             cs = st.c[m]
             for i in range(len(sizes)):
                 above = ws.e[m][i + 1] if i + 1 < len(sizes) else ws.ez[m]
-                ops.update_causes(cs[i], lr, ws.back[m][i], above)
+                if self.fused(B, m, i):  # back-projection, move, next prediction: one pass
+                    W = self.weights[m][i]
+                    _fused_kernels.cause_pass(W, ws.dd[m][i], cs[i], lr, above, ws.back[m][i],
+                                              st.pred[(m, i)], ws.scratch(W.shape[1]))
+                else:
+                    ops.update_causes(cs[i], lr, ws.back[m][i], above)
         acc = ws.backz_sum
         first = True
         for m in self.modalities:
@@ -315,14 +359,30 @@ class Engine:
         return ok
 
     # ------------------------------------------------------------------ training
-    def weight_update(self, st, ws):
-        """One step on every weight matrix from each layer's own bottom-up error in ``ws``."""
+    def weight_update(self, st, ws, st_next=None):
+        """One step on every weight matrix from each layer's own bottom-up error in ``ws``.
+
+        With ``st_next`` (the next minibatch's causes), a fused layer also computes that
+        state's first prediction from the updated weights while they are in cache.
+        """
         ops = self.ops
-        WT, WzT = self.transposes(st.z.shape[0])
+        B = st.z.shape[0]
+        WT, WzT = self.transposes(B)
         for m, Ws in self.weights.items():
             lr = self.weight_lr[m]
             for i, W in enumerate(Ws):
-                ops.weight_step(W, lr, st.c[m][i], ws.dd[m][i], WT[m][i])
+                if not self.fused(B, m, i):
+                    ops.weight_step(W, lr, st.c[m][i], ws.dd[m][i], WT[m][i])
+                    continue
+                alpha = self.dtype.type(2.0 * lr)
+                nb = None if st_next is None else st_next.z.shape[0]
+                if nb is not None and self.fused(nb, m, i):
+                    c_next = st_next.c[m][i]
+                    a = st_next.pred[(m, i)] = np.empty((nb, W.shape[1]), self.dtype)
+                    _fused_kernels.rank_forward(W, alpha, st.c[m][i], ws.dd[m][i], c_next, a,
+                                                self.workspace(nb).scratch(W.shape[1]))
+                else:
+                    _kernels.rank_update(W, alpha, st.c[m][i], ws.dd[m][i])
             ops.weight_step(self.latent_weights[m], self.weight_lr["latent"], st.z,
                             ws.ddz[m], WzT[m])
 

@@ -311,11 +311,12 @@ class MultiPredNet:
             snapshot = self._snapshot()
             order = self._rng.permutation(n) if shuffle else np.arange(n)
             sums = {m: np.zeros(len(s) + 1) for m, s in self.modalities.items()}
+            st_next = None
             with np.errstate(over="ignore", invalid="ignore"):
                 for b0 in range(0, n, B):
                     idx = order[b0:b0 + B]
                     ws = engine.workspace(idx.shape[0])
-                    st = self._train.take(idx)
+                    st = self._train.take(idx) if st_next is None else st_next
                     x = {m: X[m][idx] for m in self.modalities}
                     engine.train_minibatch(st, x, ws, inference_steps)
                     self._check_finite(ws, snapshot)
@@ -323,8 +324,12 @@ class MultiPredNet:
                         for i, sse in enumerate(ws.sse[m]):
                             sums[m][i] += sse.sum()
                         sums[m][-1] += ws.ssez[m].sum()
-                    engine.weight_update(st, ws)
                     self._train.put(idx, st)
+                    # the next minibatch's causes, so that the weight update can also compute
+                    # their first predictions while the weights are in cache
+                    nxt = order[b0 + B:b0 + 2 * B]
+                    st_next = self._train.take(nxt) if nxt.shape[0] else None
+                    engine.weight_update(st, ws, st_next)
             self._check_weights_finite(snapshot)
             self._record_epoch(sums, n)
             if hasattr(bar, "set_postfix"):
