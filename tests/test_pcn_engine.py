@@ -105,3 +105,33 @@ def test_per_row_masks_equal_separate_conditions(trained):
         assert np.array_equal(conv[rows], res["converged"])
         assert np.max(np.abs(out.z[rows] - res["latent"])) < 1e-12
     assert 0 < np.count_nonzero(conv) < conv.size  # some rows stopped early, some did not
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_infer_many_equals_separate_calls(dtype):
+    data = make_synthetic(13, dims={"visual": 150, "tactile": 6}, seed=5)[0]
+    net = MultiPredNet({"visual": [37, 4], "tactile": [5, 3]}, latent=4, cause_lr=0.02,
+                       weight_lr=0.005, seed=2, dtype=dtype)
+    net.fit(data, epochs=2, batch_size=5, progress=False)
+    sets = [data, {"visual": data["visual"][:9]}, {"tactile": data["tactile"][4:]}]
+    many = net.infer_many(sets, max_iter=70, tol=0.1, batch_size=6)
+    assert len(many) == 3
+    for d, res in zip(sets, many):
+        one = net.infer(d, max_iter=70, tol=0.1)
+        assert np.array_equal(res["n_iter"], one["n_iter"])
+        assert np.array_equal(res["converged"], one["converged"])
+        bound = 1e-12 if dtype == "float64" else 1e-5
+        assert np.max(np.abs(res["latent"] - one["latent"])) < bound
+        assert res["latent"].dtype == np.dtype(dtype)
+    n_it = np.concatenate([r["n_iter"] for r in many])
+    assert n_it.min() < 70 and len(set(n_it.tolist())) > 3
+
+
+def test_infer_many_refuses_bad_input(trained):
+    net, data = trained
+    with pytest.raises(ValueError, match="non-empty list"):
+        net.infer_many([])
+    with pytest.raises(ValueError, match="non-empty list"):
+        net.infer_many(data)
+    with pytest.raises(ValueError, match=r"datasets\[1\]"):
+        net.infer_many([data, {"visual": data["visual"][:, :3]}])

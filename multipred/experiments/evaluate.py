@@ -53,13 +53,18 @@ def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str
 
     metrics: dict = {"rsa": {}, "reconstruction": {}}
     arrays: dict[str, np.ndarray] = {}
+    # a model that can infer many inputs at once gets every set under every condition together
+    known = {}
+    if hasattr(entry, "represent_many"):
+        known = entry.represent_many({(s, c): condition_inputs(x, c)
+                                      for c in CONDITIONS for s, x in tests.items()})
     for cond in CONDITIONS:
         pooled_rho, pooled_p = [], []
         per_set = {}
         recon = {m: [] for m in profile.modalities} if entry.generative else None
         for set_name, inputs in tests.items():
             sub = condition_inputs(inputs, cond)
-            z = entry.represent(sub, tag=set_name)
+            z = known[(set_name, cond)] if known else entry.represent(sub, tag=set_name)
             if z is not None:
                 arrays[f"z/{set_name}/{cond}"] = np.asarray(z, dtype=np.float32)
                 d = representation_rdm(z)
@@ -112,11 +117,16 @@ VIEWCELL_FIELDS = ("cell", "is_relocalisation", "matched_cell", "matched_pose", 
 def _sim_place_recognition(entry, tests, poses, profile, arrays) -> dict:
     """View-cell memory over the test sets in sequence and the ROC between sets 2 and 3."""
     from multipred.analysis import ViewCellMemory, place_recognition_roc, pose_distance
+    from multipred.experiments.models import _Entry, correlation_distances
 
     out: dict = {}
     names = list(tests)
     if "test2" in tests and "test3" in tests:
-        d23 = entry.distances(tests["test2"], tests["test3"], tags=("test2", "test3"))
+        if type(entry).distances is _Entry.distances and "z/test2/both" in arrays:
+            # the default distances of representations already inferred: do not infer again
+            d23 = correlation_distances(arrays["z/test2/both"], arrays["z/test3/both"])
+        else:
+            d23 = entry.distances(tests["test2"], tests["test3"], tags=("test2", "test3"))
         try:
             roc = place_recognition_roc(d23, poses["test2"], None, poses["test3"],
                                         metric="precomputed",

@@ -163,6 +163,14 @@ class MultiPredEntry(_Entry):
         cfg = self.profile.pcn
         return self.model.transform(inputs, max_iter=cfg["max_iter"], tol=cfg["tol"])
 
+    def represent_many(self, items: dict) -> dict:
+        """``represent`` of every entry of ``items`` (key -> inputs) in one batched run."""
+        cfg = self.profile.pcn
+        keys = list(items)
+        res = self.model.infer_many([items[k] for k in keys], max_iter=cfg["max_iter"],
+                                    tol=cfg["tol"])
+        return {k: r["latent"] for k, r in zip(keys, res)}
+
     def reconstruct(self, inputs, z=None):
         if z is not None:  # the network's own generative path from the inferred latent
             return self.model.decode(z)

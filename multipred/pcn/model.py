@@ -447,6 +447,54 @@ class MultiPredNet:
         self.n_iter_ = n_iter
         return {"latent": out.z, "causes": out.c, "n_iter": n_iter, "converged": conv}
 
+    def infer_many(self, datasets, max_iter=500, tol="reference", batch_size=256):
+        """:meth:`infer` of several data dicts (e.g. every test set under every drop-out
+        condition) in one run of the engine.
+
+        The rows of all dicts form one queue; up to ``batch_size`` of them are in flight, each
+        with its own drop-out mask, and a row that stops hands its place to the next one, so
+        large matrix products stay efficient until the queue runs dry. Every row follows the
+        same trajectory as in a separate :meth:`infer` call (rows never interact); only the
+        floating-point rounding of the batched matrix products can differ.
+
+        Parameters
+        ----------
+        datasets : list of dict
+            Each a modality dict as for :meth:`transform` (any non-empty subset of the
+            modalities; sample counts may differ between dicts).
+        max_iter, tol, batch_size
+            As for :meth:`transform`.
+
+        Returns
+        -------
+        list of dict
+            One :meth:`infer` result per entry of ``datasets``, in order.
+        """
+        max_iter = check_positive_int(max_iter, "max_iter")
+        batch_size = check_positive_int(batch_size, "batch_size")
+        if isinstance(datasets, Mapping) or not hasattr(datasets, "__len__") or not datasets:
+            raise ValueError("datasets must be a non-empty list of modality dicts")
+        crit = criteria(self, tol)
+        prepared = [self._prepare(d, name=f"datasets[{i}]") for i, d in enumerate(datasets)]
+        X = {m: np.concatenate([p[0][m] for p in prepared]) for m in self.modalities}
+        present = {m: np.concatenate([np.full(p[2], m in p[1]) for p in prepared])
+                   for m in self.modalities}
+        engine = Engine(self)
+        with numba_threads(self.n_threads):
+            out, n_iter, conv = engine.infer(X, present, max_iter, crit, batch_size)
+        if not np.all(np.isfinite(out.z)):
+            raise ValueError("inference diverged (non-finite causes); lower cause_lr "
+                             f"(now {self._cause_lr})")
+        results, r0 = [], 0
+        for p in prepared:
+            sl = slice(r0, r0 + p[2])
+            r0 += p[2]
+            results.append({"latent": out.z[sl], "causes": {m: [c[sl] for c in cs]
+                                                            for m, cs in out.c.items()},
+                            "n_iter": n_iter[sl], "converged": conv[sl]})
+        self.n_iter_ = n_iter
+        return results
+
     def transform(self, data, max_iter=500, tol="reference", batch_size=256,
                   return_info=False, init=None):
         """Infer the joint latent representation of each sample.
