@@ -1,64 +1,140 @@
-"""MultiPredNet speed at the paper configuration, as ratios measured side by side in one run.
+"""MultiPredNet speed at the paper configuration, side by side in one run, with its bounds.
 
 Paper configuration: inputs visual 10800 + tactile 72, layers visual [1000, 300], tactile
-[50, 20], latent 100, minibatch 10, 20 cause updates per minibatch, float32. Reported:
+[50, 20], latent 100, minibatch 10, 20 cause updates per minibatch, float32. Every figure is
+printed beside:
 
-- training samples/s, Numba backend vs the plain-NumPy twin, and vs a "GEMM floor": the time the
-  machine's BLAS needs for just the matrix products of one minibatch at the same shapes;
-- transform samples/s at 500 iterations (tol=0), batched vs the NumPy twin vs the GEMM floor;
-- batched transform vs sample-by-sample inference (batch_size=1, the authors' way).
+- the NumPy twin (``backend="numpy"``), and
+- a *plain* float32 NumPy implementation of the same math written below (two matrix products
+  per layer per step, preallocated buffers, nothing clever), checked against the model;
 
-Usage: ``python benchmarks/bench_pcn.py [--quick] [--blas-threads N] [--numba-threads N]``.
-Thread counts must be set before NumPy is imported, so they are command-line options.
+and against the machine's own limits measured at the start of the run: the float32 GEMM peak
+(a large ``sgemm`` through the BLAS) and the rate at which one read of the (1000, 10800) visual
+matrix streams through the cores (a matrix-vector product). Configurations are timed in
+interleaved rounds (best of the rounds; the BLAS-based ones with one and with all BLAS threads,
+the better kept), so a burst of load from other processes does not
+favour whichever ran at a quiet moment; the load average is printed with each section.
+
+Usage: ``python benchmarks/bench_pcn.py [--quick] [--rounds N]``.
 """
 
 from __future__ import annotations
 
 import argparse
-import ctypes
 import os
 import sys
 import time
 
 PAPER = {"modalities": {"visual": [1000, 300], "tactile": [50, 20]}, "latent": 100}
 DIMS = {"visual": 10800, "tactile": 72}
+STEPS = 20
+BATCH = 10
 
 
 def parse(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="short smoke run")
-    p.add_argument("--blas-threads", type=int, default=None,
-                   help="OpenBLAS threads (default: the environment's / OpenBLAS's own)")
-    p.add_argument("--numba-threads", type=int, default=None,
-                   help="Numba threads (default: all cores)")
+    p.add_argument("--rounds", type=int, default=None, help="interleaved rounds (default 3)")
     return p.parse_args(argv)
 
 
-def blas_thread_counts():
-    """Threads of every OpenBLAS loaded in this process (NumPy's and SciPy's are separate)."""
-    out = {}
-    try:
-        with open("/proc/self/maps") as fh:
-            libs = sorted({line.split()[-1] for line in fh
-                           if "openblas" in line.lower() and ".so" in line.split()[-1]})
-    except OSError:
-        return out
-    for path in libs:
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for sym in ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads",
-                    "openblas_get_num_threads64_", "openblas_get_num_threads"):
-            fn = getattr(lib, sym, None)
-            if fn is not None:
-                out[os.path.basename(path)] = int(fn())
-                break
-    return out
+def load():
+    return f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores"
+
+
+class Plain:
+    """The same math as MultiPredNet, plainly: two matrix products per layer per step."""
+
+    def __init__(self, net):
+        import numpy as np
+
+        self.np = np
+        self.W = {m: [w.copy() for w in ws] for m, ws in net.weights.items()}
+        self.Wz = {m: w.copy() for m, w in net.latent_weights.items()}
+        self.lr_c = {k: np.float32(v) for k, v in net._cause_lr.items()}
+        self.lr_w = {k: np.float32(v) for k, v in net._weight_lr.items()}
+        self.leak = np.float32(net.leak)
+        self.init = np.float32(net.cause_init)
+        self.buf = {}
+
+    def _buffers(self, B):
+        np = self.np
+        if B not in self.buf:
+            b = {}
+            for m, ws in self.W.items():
+                for i, W in enumerate(ws):
+                    b[m, i] = [np.empty((B, W.shape[1]), np.float32) for _ in range(3)] + [
+                        np.empty((B, W.shape[0]), np.float32)]
+                Wz = self.Wz[m]
+                b[m, "z"] = [np.empty((B, Wz.shape[1]), np.float32) for _ in range(3)] + [
+                    np.empty((B, Wz.shape[0]), np.float32)]
+            self.buf[B] = b
+        return self.buf[B]
+
+    def _layer(self, c, W, target, bufs, back):
+        np = self.np
+        a, e, dd, bk = bufs
+        np.matmul(c, W, out=a)
+        pos = a > 0
+        np.subtract(target, np.where(pos, a, self.leak * a), out=e)
+        np.copyto(dd, np.where(pos, e, self.leak * e))
+        if back:
+            np.matmul(dd, W.T, out=bk)
+
+    def errors(self, c, z, x, back=True):
+        b = self._buffers(z.shape[0])
+        for m, ws in self.W.items():
+            for i, W in enumerate(ws):
+                self._layer(c[m][i], W, x[m] if i == 0 else c[m][i - 1], b[m, i], back)
+            self._layer(z, self.Wz[m], c[m][-1], b[m, "z"], back)
+        return b
+
+    def step(self, c, z, x, present):
+        b = self.errors(c, z, x)
+        for m, ws in self.W.items():
+            for i in range(len(ws)):
+                above = b[m, i + 1][1] if i + 1 < len(ws) else b[m, "z"][1]
+                c[m][i] -= self.lr_c[m] * (2 * above - 2 * b[m, i][3])
+        gz = sum(b[m, "z"][3] for m in present)
+        z -= self.lr_c["latent"] * (-2 * gz)
+
+    def fit_epoch(self, X, C, Z):
+        """One epoch in order (no shuffle) with the per-sample causes ``C``, ``Z``."""
+        n = Z.shape[0]
+        present = list(self.W)
+        for b0 in range(0, n, BATCH):
+            sl = slice(b0, b0 + BATCH)
+            c = {m: [cc[sl].copy() for cc in cs] for m, cs in C.items()}
+            z = Z[sl].copy()
+            x = {m: a[sl] for m, a in X.items()}
+            for _ in range(STEPS):
+                self.step(c, z, x, present)
+            b = self.errors(c, z, x, back=False)
+            for m, ws in self.W.items():
+                for i, W in enumerate(ws):
+                    W += (2 * self.lr_w[m]) * (c[m][i].T @ b[m, i][2])
+                self.Wz[m] += (2 * self.lr_w["latent"]) * (z.T @ b[m, "z"][2])
+            for m, cs in C.items():
+                for cc, new in zip(cs, c[m]):
+                    cc[sl] = new
+            Z[sl] = z
+
+    def infer(self, X, present, iters):
+        """``iters`` steps from ``cause_init`` for all rows of ``X`` at once."""
+        np = self.np
+        n = next(iter(X.values())).shape[0]
+        c = {m: [np.full((n, W.shape[0]), self.init, np.float32) for W in ws]
+             for m, ws in self.W.items()}
+        z = np.full((n, next(iter(self.Wz.values())).shape[0]), self.init, np.float32)
+        for _ in range(iters):
+            self.step(c, z, X, present)
+        return z
 
 
 def set_blas_threads(n):
-    """Set the thread count of every loaded OpenBLAS (NumPy's and SciPy's); best effort."""
+    """Set the thread count of every OpenBLAS loaded in this process (best effort)."""
+    import ctypes
+
     try:
         with open("/proc/self/maps") as fh:
             libs = sorted({line.split()[-1] for line in fh
@@ -78,167 +154,158 @@ def set_blas_threads(n):
                 break
 
 
-def timed(fn, repeat=1):
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
+def best_of(fns, rounds):
+    """Interleaved rounds: ``fns`` name -> callable; best wall time of each.
+
+    A name ending in ``@1`` runs with one BLAS thread (and, for a model made with
+    ``n_threads=1``, one Numba thread), any other with all cores; ``merge`` then keeps the
+    better of the two for each configuration.
+    """
+    best = dict.fromkeys(fns, float("inf"))
+    for _ in range(rounds):
+        for k, fn in fns.items():
+            set_blas_threads(1 if k.endswith("@1") else os.cpu_count())
+            t0 = time.perf_counter()
+            fn()
+            best[k] = min(best[k], time.perf_counter() - t0)
+    set_blas_threads(os.cpu_count())
     return best
+
+
+def merge(t):
+    """Best over BLAS thread counts: ``{"x": .., "x@1": ..}`` -> ``{"x": min}``."""
+    out = {}
+    for k, v in t.items():
+        base = k.removesuffix("@1")
+        out[base] = min(out.get(base, float("inf")), v)
+    return out
+
+
+def machine_limits(np, W):
+    """Measured float32 GEMM peak (GFLOP/s) and one-read rate of ``W`` (GB/s)."""
+    a = np.random.default_rng(0).standard_normal((2000, 2000)).astype(np.float32)
+    a @ a
+    t = best_of({"g": lambda: a @ a}, 5)["g"]
+    peak = 2 * 2000 ** 3 / t / 1e9
+    v = np.ones(W.shape[1], np.float32)
+    W @ v
+    t = best_of({"r": lambda: W @ v}, 10)["r"]
+    return peak, W.nbytes / t / 1e9
 
 
 def main(argv=None):
     args = parse(argv)
-    if args.blas_threads:
-        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
-            os.environ[var] = str(args.blas_threads)
-    if args.numba_threads:
-        os.environ["NUMBA_NUM_THREADS"] = str(args.numba_threads)
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
     import numba
     import numpy as np
-    import scipy.linalg.blas  # noqa: F401  (load SciPy's OpenBLAS so its threads are listed)
 
     from multipred import MultiPredNet
+    from multipred.data import make_synthetic
 
     quick = args.quick
+    rounds = args.rounds or (1 if quick else 3)
     n_train = 30 if quick else 100
-    n_tr = 20 if quick else 50           # samples for batched transform
-    n_single = 2 if quick else 4         # samples for sample-by-sample inference
-    iters = 50 if quick else 500
-    rng = np.random.default_rng(0)
-    data = {"visual": rng.uniform(0, 1, (n_train, DIMS["visual"])).astype(np.float32),
-            "tactile": rng.uniform(0, 1, (n_train, DIMS["tactile"])).astype(np.float32)}
+    n_eval = 32 if quick else 128       # rows per drop-out condition in the inference test
+    iters = 20 if quick else 100
+    data = make_synthetic(n_train, dims=DIMS, seed=0)[0]
+    data = {m: np.ascontiguousarray(a, dtype=np.float32) for m, a in data.items()}
 
     print(f"MultiPredNet benchmark ({'quick' if quick else 'full'}): inputs {DIMS}, layers "
-          f"{PAPER['modalities']}, latent {PAPER['latent']}, minibatch 10, 20 cause updates, "
-          "float32")
-    print(f"cores {os.cpu_count()}, load average {os.getloadavg()[0]:.2f}; numba threads "
-          f"{numba.get_num_threads()}; OpenBLAS threads {blas_thread_counts()}")
+          f"{PAPER['modalities']}, latent {PAPER['latent']}, minibatch {BATCH}, {STEPS} cause "
+          f"updates, float32; numba threads {numba.get_num_threads()}")
+    net0 = MultiPredNet(**PAPER, seed=0).initialize(DIMS)
+    Wv = net0.weights["visual"][0]
+    peak, bw = machine_limits(np, Wv)
+    print(f"machine ({load()}): float32 GEMM peak {peak:.0f} GFLOP/s (2000^3 sgemm), one read "
+          f"of the visual matrix ({Wv.nbytes / 1e6:.1f} MB) {Wv.nbytes / bw / 1e6:.2f} ms "
+          f"= {bw:.1f} GB/s")
 
-    def make(backend, n_threads=None):
-        net = MultiPredNet(**PAPER, backend=backend, seed=0, n_threads=n_threads)
+    # useful work: 2 products (prediction, back-projection) per layer per step, then the
+    # final prediction and the weight update per minibatch
+    sizes = sum(W.size for Ws in net0.weights.values() for W in Ws)
+    sizes += sum(W.size for W in net0.latent_weights.values())
+    flop_per_sample = 2 * sizes * (2 * STEPS + 2)
+
+    # ---- training: one epoch in order, every configuration from the same start
+    def numba_net(backend, n_threads=None):
+        net = MultiPredNet(**PAPER, seed=0, backend=backend, n_threads=n_threads)
         net.initialize(DIMS)
+        net.fit({m: a[:BATCH] for m, a in data.items()}, epochs=1, shuffle=False,
+                progress=False)  # compile, warm caches
         return net
 
-    repeat = 1 if quick else 3
-    blas_default = max(blas_thread_counts().values() or [1])
-    max_threads = numba.get_num_threads()
+    nets = {"numba": numba_net("numba"), "twin": numba_net("numpy"),
+            "numba@1": numba_net("numba", 1)}
+    plain = Plain(net0)
+    C0 = {m: [np.full((n_train, s), np.float32(0.1)) for s in sz]
+          for m, sz in PAPER["modalities"].items()}
+    Z0 = np.full((n_train, PAPER["latent"]), np.float32(0.1))
+    fns = {k: (lambda net=net: net.fit(data, epochs=1, shuffle=False, progress=False,
+                                       reset_causes=True)) for k, net in nets.items()}
+    fns["plain"] = lambda: plain.fit_epoch(data, {m: [c.copy() for c in cs]
+                                                  for m, cs in C0.items()}, Z0.copy())
+    fns["plain@1"] = fns["plain"]
+    fns["twin@1"] = fns["twin"]  # (numba@1: one Numba thread)
+    print("(each figure: the better of one thread and all cores, Numba and BLAS alike)")
+    print(f"\ntraining, 1 epoch of {n_train} samples, best of {rounds} interleaved rounds "
+          f"({load()}):")
+    t = merge(best_of(fns, rounds))
+    rate = {k: n_train / v for k, v in t.items()}
+    for k, label in (("numba", "Numba backend"), ("twin", "NumPy twin"),
+                     ("plain", "plain float32 NumPy")):
+        gf = rate[k] * flop_per_sample / 1e9
+        print(f"  {label:22s} {rate[k]:7.1f} samples/s  {gf:6.1f} GFLOP/s useful "
+              f"({gf / peak:.0%} of the GEMM peak)")
+    print(f"  Numba / plain {rate['numba'] / rate['plain']:.2f}x (target >= 3x), Numba / twin "
+          f"{rate['numba'] / rate['twin']:.2f}x; Numba {rate['numba']:.1f} samples/s "
+          "(target >= 150)")
+    step_ms = 1e3 / (rate["numba"] / BATCH * (STEPS + 1))
+    print(f"  per cause update at minibatch {BATCH}: {step_ms:.2f} ms; the fused path reads the "
+          f"visual matrix once per update ({Wv.nbytes / 1e6:.0f} MB, floor "
+          f"{Wv.nbytes / bw / 1e6:.2f} ms at the measured rate), the plain one twice; "
+          f"the arithmetic floor at the GEMM peak is {2 * 2 * sizes * BATCH / peak / 1e6:.2f} ms")
+    # the plain implementation computes the same numbers (a check of the benchmark itself)
+    ref = MultiPredNet(**PAPER, seed=0).initialize(DIMS)
+    ref.fit(data, epochs=1, shuffle=False, progress=False)
+    chk = Plain(net0)
+    chk.fit_epoch(data, {m: [c.copy() for c in cs] for m, cs in C0.items()}, Z0.copy())
+    d = max(float(np.max(np.abs(ref.weights[m][0] - chk.W[m][0]))
+                / np.max(np.abs(chk.W[m][0] - net0.weights[m][0]))) for m in DIMS)
+    print(f"  check: plain vs Numba weights after the epoch differ by {d:.1e} of the update")
 
-    # configurations measured in interleaved rounds (best of `repeat`), so that a burst of
-    # load from other processes does not favour whichever configuration ran at a quiet moment
-    configs = [(f"numba backend, {th} thread(s)", "numba", th, None)
-               for th in sorted({1, max_threads})]
-    configs += [(f"NumPy twin, {th} BLAS thread(s)", "numpy", None, th)
-                for th in sorted({1, blas_default})]
-    nets = {}
-    warm = {m: a[:10] for m, a in data.items()}
-    for label, backend, th, _ in configs:
-        nets[label] = make(backend, th)
-        nets[label].fit(warm, epochs=1, batch_size=10, progress=False)  # compile, warm caches
-    best = dict.fromkeys(nets, float("inf"))
-    for _ in range(repeat):
-        for label, _, _, bt in configs:
-            set_blas_threads(bt or blas_default)
-            net = nets[label]
-            best[label] = min(best[label], timed(
-                lambda net=net: net.fit(data, epochs=1, batch_size=10, progress=False,
-                                        reset_causes=True)))
-    set_blas_threads(blas_default)
-    print(f"\ntraining (1 epoch of {n_train} samples, best of {repeat} interleaved rounds):")
-    for label in nets:
-        print(f"  {label:32s} {n_train / best[label]:8.1f} samples/s")
-    best_nb = max(n_train / best[k] for k in nets if k.startswith("numba"))
-    best_tw = max(n_train / best[k] for k in nets if k.startswith("NumPy"))
-    results = {"numba": best_nb, "numpy": best_tw}
-    print(f"  best numba / best twin {best_nb / best_tw:.2f}x (target >= 1.7x); best numba "
-          f"{best_nb:.1f} samples/s (target >= 100)")
-
-    # GEMM floor for one training minibatch: the same products through BLAS, nothing else
-    net = make("numpy")
-    shapes = []  # (rows of c, W) for each layer's forward product and back-projection
-    for m, Ws in net.weights.items():
-        shapes += [W for W in Ws] + [net.latent_weights[m]]
-    B = 10
-    cs = [np.full((B, W.shape[0]), 0.1, np.float32) for W in shapes]
-    ds = [np.full((B, W.shape[1]), 0.1, np.float32) for W in shapes]
-
-    def minibatch_gemms():
-        for _ in range(20):
-            for c, d, W in zip(cs, ds, shapes):
-                c @ W
-                d @ W.T
-        for c, d, W in zip(cs, ds, shapes):
-            c @ W
-            c.T @ d
-    t_gemm = float("inf")
-    for th in sorted({1, blas_default}):
-        set_blas_threads(th)
-        minibatch_gemms()
-        t_gemm = min(t_gemm, timed(minibatch_gemms, repeat=3))
-    set_blas_threads(blas_default)
-    flops = 2 * B * sum(W.size for W in shapes) * (2 * 20 + 2)
-    print(f"  GEMM floor (best BLAS threads) {B / t_gemm:8.1f} samples/s   (BLAS alone for the "
-          f"same products: {flops / t_gemm / 1e9:.1f} GFLOP/s); best numba/GEMM-floor "
-          f"{results['numba'] * t_gemm / B:.2f}x")
-    print(f"  numba backend reaches {flops / B * results['numba'] / 1e9:.1f} GFLOP/s useful work")
-    Wv = net.weights["visual"][0]
-    c10 = np.full((10, 1000), 0.1, np.float32)
-    d10 = np.full((10, 10800), 0.1, np.float32)
-    t_f = timed(lambda: c10 @ Wv, 5)
-    t_b = timed(lambda: d10 @ Wv.T, 5)
-    t_1 = timed(lambda: Wv @ d10[0], 5)
-    print(f"  (1000, 10800) at batch 10 through BLAS: c@W {t_f * 1e3:.2f} ms, d@W.T "
-          f"{t_b * 1e3:.2f} ms; one read of W as a matrix-vector product {t_1 * 1e3:.2f} ms "
-          f"= {Wv.nbytes / t_1 / 1e9:.1f} GB/s")
-    from multipred.pcn import _kernels
-    WT = np.ascontiguousarray(Wv.T)
-    out_b = np.empty((10, 1000), np.float32)
-    out_f = np.empty((10, 10800), np.float32)
-    _kernels.rowdot(d10, Wv, out_b)
-    _kernels.rowdot(c10, WT, out_f)
-    t_kf = timed(lambda: _kernels.rowdot(c10, WT, out_f), 5)
-    t_kb = timed(lambda: _kernels.rowdot(d10, Wv, out_b), 5)
-    print(f"  same products through the rowdot kernel: {t_kf * 1e3:.2f} ms, {t_kb * 1e3:.2f} ms")
-
-    # ---- transform
-    tr = {m: a[:n_tr] for m, a in data.items()}
-    if n_tr > n_train:
-        tr = {m: np.resize(a, (n_tr, a.shape[1])) for m, a in data.items()}
-    tnets = {"numba": make("numba"), "numpy": make("numpy")}
-    single = {m: a[:n_single] for m, a in tr.items()}
-    ones = {th: make("numba", th) for th in sorted({1, max_threads})}
-    for net in list(tnets.values()) + list(ones.values()):
-        net.transform({m: a[:2] for m, a in tr.items()}, max_iter=2, tol=0)
-        net.transform({m: a[:1] for m, a in tr.items()}, max_iter=2, tol=0, batch_size=1)
-    t_nb = t_np = t_1s = float("inf")
-    for _ in range(1 if quick else 2):
-        t_nb = min(t_nb, timed(lambda: tnets["numba"].transform(tr, max_iter=iters, tol=0,
-                                                                batch_size=n_tr)))
-        t_np = min(t_np, timed(lambda: tnets["numpy"].transform(tr, max_iter=iters, tol=0,
-                                                                batch_size=n_tr)))
-        for one in ones.values():
-            t_1s = min(t_1s, timed(lambda one=one: one.transform(single, max_iter=iters, tol=0,
-                                                                batch_size=1)))
-    r_b, r_np, r_1 = n_tr / t_nb, n_tr / t_np, n_single / t_1s
-    Bt = n_tr
-    ct = [np.full((Bt, W.shape[0]), 0.1, np.float32) for W in shapes]
-    dt_ = [np.full((Bt, W.shape[1]), 0.1, np.float32) for W in shapes]
-
-    def transform_gemms():
-        for c, d, W in zip(ct, dt_, shapes):
-            c @ W
-            d @ W.T
-    transform_gemms()
-    t_tg = timed(transform_gemms, repeat=3) * iters
-    print(f"\ntransform at {iters} iterations (tol=0), batch of {n_tr}:")
-    print(f"  numba backend   {r_b:8.2f} samples/s")
-    print(f"  NumPy twin      {r_np:8.2f} samples/s   ratio numba/numpy {r_b / r_np:.2f}x")
-    print(f"  GEMM floor      {Bt / t_tg:8.2f} samples/s   numba/GEMM-floor "
-          f"{r_b * t_tg / Bt:.2f}x")
-    print(f"  sample by sample (batch_size=1, {n_single} samples, best Numba threads) "
-          f"{r_1:8.3f} samples/s; "
-          f"batched / sample-by-sample {r_b / r_1:.1f}x (target >= 3x)")
+    # ---- inference: three drop-out conditions, fixed iterations (tol=0)
+    conds = [("visual", "tactile"), ("visual",), ("tactile",)]
+    ev = {m: np.resize(a, (n_eval, a.shape[1])) for m, a in data.items()}
+    sets = [{m: ev[m] for m in c} for c in conds]
+    net, net1 = nets["numba"], nets["numba@1"]
+    twin = nets["twin"]
+    zeros = {m: np.zeros_like(a) for m, a in ev.items()}
+    plain_sets = [({m: ev[m] if m in c else zeros[m] for m in DIMS}, list(c)) for c in conds]
+    net.infer_many(sets, max_iter=2, tol=0)
+    twin.infer_many(sets, max_iter=2, tol=0)
+    fns = {"many": lambda: net.infer_many(sets, max_iter=iters, tol=0),
+           "many@1": lambda: net1.infer_many(sets, max_iter=iters, tol=0),
+           "each": lambda: [net.transform(s, max_iter=iters, tol=0) for s in sets],
+           "each@1": lambda: [net1.transform(s, max_iter=iters, tol=0) for s in sets],
+           "twin": lambda: twin.infer_many(sets, max_iter=iters, tol=0),
+           "plain": lambda: [plain.infer(x, p, iters) for x, p in plain_sets]}
+    fns["plain@1"] = fns["plain"]
+    print(f"\ninference, {len(conds)} drop-out conditions x {n_eval} samples, {iters} "
+          f"iterations (tol=0), best of {rounds} interleaved rounds ({load()}):")
+    t = merge(best_of(fns, rounds))
+    n_inf = len(conds) * n_eval
+    fl = 2 * 2 * sizes * n_inf * iters
+    for k, label in (("many", "Numba, infer_many (one run)"),
+                     ("each", "Numba, one transform each"), ("twin", "NumPy twin, infer_many"),
+                     ("plain", "plain float32 NumPy")):
+        print(f"  {label:30s} {n_inf * iters / t[k]:8.0f} sample-iterations/s  "
+              f"{fl / t[k] / 1e9:6.1f} GFLOP/s ({fl / t[k] / 1e9 / peak:.0%} of the GEMM peak)")
+    print(f"  infer_many / plain {t['plain'] / t['many']:.2f}x, infer_many / one transform each "
+          f"{t['each'] / t['many']:.2f}x")
+    per = t["many"] / (n_inf * iters)
+    print(f"  at this rate 7200 inferences of 500 iterations (the sim evaluation without early "
+          f"stopping) take {7200 * 500 * per:.0f} s; the arithmetic floor at the GEMM peak is "
+          f"{7200 * 500 * 4 * sizes / peak / 1e9:.0f} s")
     return 0
 
 
