@@ -182,14 +182,15 @@ def merge(t):
 
 
 def machine_limits(np, W):
-    """Measured float32 GEMM peak (GFLOP/s) and one-read rate of ``W`` (GB/s)."""
+    """Measured float32 GEMM peak (GFLOP/s) and one-read rate of ``W`` (GB/s), each the
+    better of one BLAS thread and all cores."""
     a = np.random.default_rng(0).standard_normal((2000, 2000)).astype(np.float32)
     a @ a
-    t = best_of({"g": lambda: a @ a}, 5)["g"]
+    t = min(best_of({"g": lambda: a @ a, "g@1": lambda: a @ a}, 5).values())
     peak = 2 * 2000 ** 3 / t / 1e9
     v = np.ones(W.shape[1], np.float32)
     W @ v
-    t = best_of({"r": lambda: W @ v}, 10)["r"]
+    t = min(best_of({"r": lambda: W @ v, "r@1": lambda: W @ v}, 10).values())
     return peak, W.nbytes / t / 1e9
 
 
@@ -205,8 +206,8 @@ def main(argv=None):
     quick = args.quick
     rounds = args.rounds or (1 if quick else 3)
     n_train = 30 if quick else 100
-    n_eval = 32 if quick else 128       # rows per drop-out condition in the inference test
-    iters = 20 if quick else 100
+    n_eval = 32 if quick else 96        # rows per drop-out condition in the inference test
+    iters = 20 if quick else 50
     data = make_synthetic(n_train, dims=DIMS, seed=0)[0]
     data = {m: np.ascontiguousarray(a, dtype=np.float32) for m, a in data.items()}
 
