@@ -29,6 +29,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--mat", action="store_true",
                         help="also write the authors' .mat layout (DIR/<set>/images.mat, ...)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--no-diagnostics", action="store_true",
+                        help="skip the per-set data diagnostics (contact share, raw-feature RSA)")
 
 
 def run(args) -> int:
@@ -60,4 +62,26 @@ def run(args) -> int:
         stalls = sum(b["behaviour"]["stalls"] for b in ds.meta["batches"])
         print(f"{name:<8}{len(ds):>8}{touch:>9.0%}{lo[0]:>8.2f}..{hi[0]:<6.2f}"
               f"{lo[1]:>8.2f}..{hi[1]:<6.2f}{stalls:>8}  {path.name}")
+    if not args.no_diagnostics:
+        print_diagnostics(suite)
     return 0
+
+
+def print_diagnostics(suite: dict) -> None:
+    """Print what each set's senses hold (contact statistics, raw-feature RSA vs random)."""
+    from multipred.analysis.diagnostics import format_diagnostics
+    from multipred.data import Preprocessor
+    from multipred.experiments.data_report import suite_diagnostics
+
+    usable = {name: ds for name, ds in suite.items() if len(ds) >= 3}
+    small = [name for name in suite if name not in usable]
+    if not usable:
+        print("data diagnostics skipped: every set has fewer than 3 samples")
+        return
+    pre = Preprocessor().fit(suite.get("train", next(iter(suite.values()))))
+    diag = suite_diagnostics(usable, pre)
+    print("data diagnostics (raw features, rowwise RSA against the pose RDM, p < 0.001):")
+    for line in format_diagnostics(diag):
+        print("  " + line)
+    if small:
+        print(f"  (sets with fewer than 3 samples left out: {', '.join(small)})")

@@ -1,0 +1,72 @@
+"""The data section of every report: per set, what the senses hold before any model speaks.
+
+Turns Datasets into the plain arrays :func:`multipred.analysis.diagnostics.data_diagnostics`
+takes (the preprocessed tactile vectors and pixels, as the template baseline sees them, the
+head poses and the contact flags) and renders the result as Markdown.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from multipred.analysis.diagnostics import RANDOM, data_diagnostics
+
+LABEL = {"tactile": "touch alone", "visual": "vision alone", RANDOM: "random control"}
+
+
+def suite_diagnostics(sets: Mapping, preprocessor=None, *, alpha: float = 0.001,
+                      seed: int = 0) -> dict:
+    """Diagnostics of every set of a suite (``{name: Dataset}``).
+
+    Parameters
+    ----------
+    sets : dict
+        Set name -> :class:`~multipred.data.Dataset`.
+    preprocessor : multipred.data.Preprocessor, optional
+        Fitted preprocessor; default: one fitted on ``sets["train"]`` (or, without a training
+        set, on the first set).
+    alpha : float
+        Significance level of the rowwise RSA.
+    seed : int
+        Seed of the random control.
+    """
+    from multipred.data import Preprocessor
+
+    if not sets:
+        raise ValueError("sets must hold at least one Dataset")
+    if preprocessor is None:
+        preprocessor = Preprocessor().fit(sets.get("train", next(iter(sets.values()))))
+    arrays = {}
+    for name, ds in sets.items():
+        x = preprocessor.transform(ds)
+        arrays[name] = {"features": {m: x[m] for m in ("tactile", "visual") if m in x},
+                        "poses": ds.poses, "contacts": ds.contacts}
+    return data_diagnostics(arrays, alpha=alpha, seed=seed)
+
+
+def _pct(x: float) -> str:
+    return "n/a" if x != x else f"{100 * x:.1f} %"
+
+
+def diagnostics_markdown(diag: Mapping, alpha: float = 0.001) -> list[str]:
+    """Markdown lines (a paragraph and a table) of :func:`suite_diagnostics` output."""
+    if not diag:
+        return []
+    mods = list(next(iter(diag.values()))["rsa"])
+    lines = [("Per set, before any model: the share of samples with any whisker touching, the "
+              "mean number of whiskers touching over those samples, and the rowwise RSA (mean "
+              f"rho / share significant at p < {alpha}) of each sense's raw features (1 - Pearson "
+              "RDM of the preprocessed vectors: the template baseline) and of random vectors. "
+              "*touch > random* is the one-sided Wilcoxon signed-rank p of the per-sample rho."),
+             "", "| set | samples | contact | whiskers per contact | "
+             + " | ".join(LABEL.get(m, m) for m in mods) + " | touch > random (p) |",
+             "|---|---|---|---|" + "---|" * len(mods) + "---|"]
+    for name, d in diag.items():
+        cells = [f"{d['rsa'][m]['mean_rho']:.3f} / {_pct(d['rsa'][m]['fraction_significant'])}"
+                 for m in mods]
+        p = d["above_random"].get("tactile")
+        wpc = d.get("whiskers_per_contact", float("nan"))
+        lines.append(f"| {name} | {d['n']} | {_pct(d.get('contact_share', float('nan')))} | "
+                     f"{'n/a' if wpc != wpc else f'{wpc:.1f}'} | " + " | ".join(cells)
+                     + f" | {'-' if p is None else f'{p:.1e}'} |")
+    return lines
