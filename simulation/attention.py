@@ -44,13 +44,19 @@ def _clip(v: float, lo: float, hi: float) -> float:
 
 @dataclass(frozen=True)
 class AttentionConfig:
-    """Behaviour settings (seconds, metres, radians)."""
+    """Behaviour settings (seconds, metres, radians).
+
+    The settings that bring the whiskers to bear (``standoff``, ``standoff_fraction``,
+    ``nose_margin``, ``ior_contact_target``, ``ior_explore_rate``, ``dwell_timeout``) are
+    derived from the robot's geometry and the behaviour the paper describes; the reason for
+    each default is given beside it.
+    """
 
     decision_period: float = 0.1
     map_radii: tuple = (0.25, 1.6, 10)        # from, to, count
     map_bearings: tuple = (-2.6, 2.6, 21)     # from, to, count (radians off the nose)
     threshold: float = 1.0
-    contact_gain: float = 1.5
+    contact_gain: float = 2.0
     contact_half_life: float = 0.5
     contact_sigma: float = 0.1
     ramp_time: float = 5.0
@@ -58,10 +64,44 @@ class AttentionConfig:
     interrupt_after: float = 0.5
     ior_half_life: float = 25.0
     ior_sigma: float = 0.3
+    #: inhibition an orient leaves at its target: ``ior_contact_target`` when it starts, the
+    #: rest ``arrival_window`` after the robot got there if no whisker touched meanwhile (an
+    #: empty place is explored at a glance; a touched one by the dwell, ``ior_explore_rate``)
     ior_target: float = 1.0
+    #: one whisk at the paper's 1 Hz: the whiskers have swept the reached place once
+    arrival_window: float = 1.0
     ior_visit: float = 0.25
     visit_spacing: float = 0.25
-    standoff: float = 0.08
+    #: gap (m) the orient leaves between the nose and the attended point. ``None`` derives it
+    #: from the whisker geometry: ``standoff_fraction`` times the gap within which the shortest
+    #: (front) column still reaches a surface square ahead of the nose at peak protraction
+    #: (about 3.8 cm with the paper's whiskers), so that every column touches after an orient.
+    standoff: float | None = None
+    #: 0.5: midway between the nose touching and the short whiskers losing the surface, the
+    #: same margin either side for surfaces met at an angle and for the orient's tolerance
+    standoff_fraction: float = 0.5
+    #: clearance (m) an orient goal must leave between the nose and every surface in the 2-D
+    #: check; the robot's own collision clearance (1 cm) guards the rest, so the head and snout
+    #: may come close to a surface while the base keeps ``base_radius`` + 4 cm
+    nose_margin: float = 0.005
+    #: inhibition a contact-driven orient leaves at its target: half the margin by which a firm
+    #: contact's salience (``contact_gain``) exceeds ``threshold``, so that two explorations of
+    #: the same place use it up and attention moves along the object, then off it
+    ior_contact_target: float = 0.25
+    #: inhibition of return per second of touching, spread over the touched points: the places
+    #: being explored lose salience, so a dwell on one place ends after
+    #: ``(contact_gain - threshold) / ior_explore_rate`` = 4 s, i.e. "a few whisks" at 1 Hz
+    ior_explore_rate: float = 0.25
+    #: longest dwell (s) before it is ended regardless (a safety net; inhibition of return
+    #: normally ends a dwell well before): 30 whisks
+    dwell_timeout: float = 30.0
+    #: the map covers the space around the head whatever lies there: points beyond the
+    #: arena's walls take part too (the robot does not know where the boundary is), and an
+    #: orient toward one stops where the whiskers meet the wall in the way
+    attend_beyond_walls: bool = True
+    #: how far (m) attended points and base goals may lie outside a set's exploration region
+    #: (a point just behind the region's wall still draws the robot to that wall)
+    region_margin: float = 0.35
     max_speed: float = 0.25
     max_turn: float = 1.2
     neck_rate: float = 2.5
@@ -72,6 +112,17 @@ class AttentionConfig:
     orient_timeout: float = 6.0
     idle_timeout: float = 12.0
     retrace_distance: float = 0.8
+
+    def __post_init__(self):
+        if self.standoff is not None and not 0.0 <= self.standoff < 1.0:
+            raise ValueError(f"standoff must be None or in [0, 1) m, got {self.standoff!r}")
+        if not 0.0 < self.standoff_fraction <= 1.0:
+            raise ValueError(f"standoff_fraction must be in (0, 1], got {self.standoff_fraction!r}")
+        for name in ("nose_margin", "ior_contact_target", "ior_explore_rate"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.dwell_timeout <= 0:
+            raise ValueError(f"dwell_timeout must be > 0, got {self.dwell_timeout!r}")
 
     def to_dict(self) -> dict:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
@@ -140,14 +191,32 @@ class TactileAttention:
     fits : callable, optional
         ``fits(x, y, theta) -> bool``: whether the robot fits at a base pose (neck straight);
         orient goals that do not fit are skipped.
+    whisker_reach : array_like, optional
+        Forward reach (m ahead of the yaw joint) of each whisker column at peak protraction,
+        front column first (:func:`simulation.whiskers.peak_reach`); default: the paper's
+        whiskers.
     """
 
     def __init__(self, arena, rng, config=None, *, base_radius=0.23, nose=0.18, region=None,
-                 probe=None, fits=None):
+                 probe=None, fits=None, whisker_reach=None):
         self.arena, self.rng = arena, rng
         self.fits = fits
         self.cfg = cfg = config or AttentionConfig()
         self.base_radius, self.nose = base_radius, nose
+        if whisker_reach is None:
+            from simulation.whiskers import WhiskerConfig, peak_reach
+
+            whisker_reach = peak_reach(WhiskerConfig())
+        reach = np.asarray(whisker_reach, dtype=np.float64)
+        gap_short = max(0.0, float(reach.min()) - nose)
+        gap_long = max(0.0, float(reach.max()) - nose)
+        #: nose-to-target gaps an orient tries in turn: the short columns' stand-off, then (if
+        #: that pose does not fit) the long column's, then the long column just reaching
+        self.standoff = (cfg.standoff_fraction * gap_short if cfg.standoff is None
+                         else float(cfg.standoff))
+        self.standoffs = tuple(dict.fromkeys(
+            [self.standoff] + ([] if cfg.standoff is not None else
+                               [cfg.standoff_fraction * gap_long, max(gap_long - 0.01, 0.0)])))
         self.region = None if region is None else tuple(float(v) for v in region)
         self.probe = probe
         r0, r1, nr = cfg.map_radii
@@ -167,7 +236,13 @@ class TactileAttention:
         self.last_visit = None
         self.window = None         # (t, error) at the start of the current progress window
         self.counts = {"orients": 0, "contact_orients": 0, "stalls": 0, "recoveries": 0,
-                       "skipped_targets": 0, "retraces": 0}
+                       "skipped_targets": 0, "retraces": 0, "dwells": 0, "dwell_seconds": 0.0,
+                       "dwell_timeouts": 0, "blocked_explorations": 0}
+        self.exploring = False     # the current orient explores a touched surface
+        self.dwelling = False      # a dwell: contacts above threshold hold attention
+        self.t_dwell = 0.0
+        self.pending = None        # (target, inhibition) left for an orient's arrival
+        self.t_arrive = None
         self.last_map = None
         self.history = deque(maxlen=200)  # base poses 0.1 m apart along the path
         self.last_stall, self.stall_streak = None, 0
@@ -187,30 +262,54 @@ class TactileAttention:
         sal = contact - cfg.ior_gain * self.ior.sample(world)
         if noise:
             sal = sal + ramp * self.rng.random(len(world))
-        ok = self.arena.inside(world)
+        ok = np.ones(len(world), bool) if cfg.attend_beyond_walls else self.arena.inside(world)
         if self.region is not None:
             x0, x1, y0, y1 = self.region
-            ok &= (world[:, 0] > x0) & (world[:, 0] < x1) & (world[:, 1] > y0) & (world[:, 1] < y1)
+            m = cfg.region_margin
+            ok &= ((world[:, 0] > x0 - m) & (world[:, 0] < x1 + m) & (world[:, 1] > y0 - m)
+                   & (world[:, 1] < y1 + m))
         sal = np.where(ok, sal, -np.inf)
         return world, sal, contact
 
-    def _goal_for(self, target, head_pose, reach):
+    def _goal_for(self, target, head_pose, reach, standoff):
         heading = float(np.arctan2(target[1] - head_pose[1], target[0] - head_pose[0]))
-        back = self.cfg.standoff + self.nose + reach
+        back = standoff + self.nose + reach
         base = target - back * np.array([np.cos(heading), np.sin(heading)])
         return base, heading
+
+    def _approaches(self, target, head_pose):
+        """(point, stand-off) pairs to try for an orient to ``target``, best first.
+
+        The target itself at each stand-off; then, if a surface lies on the straight line from
+        the head to the target (the target is behind or inside a wall or object), the point
+        where that line meets the surface: the robot heads for the target and stops where its
+        whiskers meet what is in the way.
+        """
+        for standoff in self.standoffs:
+            yield target, standoff
+        head = np.asarray(head_pose[:2], dtype=np.float64)
+        span = float(np.hypot(*(target - head)))
+        if span <= self.nose:
+            return
+        u = (target - head) / span
+        s = np.arange(self.nose, span, 0.01)
+        hit = np.flatnonzero(self.arena.distance(head + s[:, None] * u) <= 0.005)
+        if hit.size:
+            surface = head + s[hit[0]] * u
+            for standoff in self.standoffs:
+                yield surface, standoff
 
     def _goal_ok(self, base, heading, reach):
         head = base + reach * np.array([np.cos(heading), np.sin(heading)])
         nose = base + (reach + self.nose) * np.array([np.cos(heading), np.sin(heading)])
         pts = np.stack([base, head, nose])
-        margins = np.array([self.base_radius + 0.04, 0.14, 0.03])
+        margins = np.array([self.base_radius + 0.04, 0.14, self.cfg.nose_margin])
         free = self.arena.inside(pts) & (self.arena.distance(pts) >= margins)
         if not np.all(free):
             return False
         if self.region is not None:
             x0, x1, y0, y1 = self.region
-            m = 0.35
+            m = self.cfg.region_margin
             if not (x0 - m < base[0] < x1 + m and y0 - m < base[1] < y1 + m):
                 return False
         return self.fits is None or bool(self.fits(base[0], base[1], heading))
@@ -226,6 +325,15 @@ class TactileAttention:
         self.ior.decay(cfg.decision_period)
         if len(contact_points):
             self.contacts.deposit(contact_points[:, :2], strengths)
+            if cfg.ior_explore_rate > 0:  # the places being explored lose salience
+                self.ior.deposit(contact_points[:, :2].mean(axis=0)[None],
+                                 [cfg.ior_explore_rate * cfg.decision_period])
+        if self.pending is not None and self.t_arrive is not None:
+            if len(contact_points):
+                self.pending = None  # touched: the dwell's exploration inhibits it instead
+            elif t - self.t_arrive >= cfg.arrival_window:
+                self.ior.deposit(np.asarray(self.pending[0])[None], [self.pending[1]])
+                self.pending = None
         if self.last_visit is None or np.hypot(*(head_pose[:2] - self.last_visit)) >= cfg.visit_spacing:
             self.last_visit = head_pose[:2].copy()
             self.ior.deposit(head_pose[None, :2], [cfg.ior_visit])
@@ -233,29 +341,70 @@ class TactileAttention:
             self._decide(t, head_pose)
         elif (self.mode == "orient" and len(contact_points)
               and t - self.t_mode > cfg.interrupt_after):
-            self._decide(t, head_pose, contacts_only=True)
+            self._interrupt(t, head_pose)
 
-    def _decide(self, t, head_pose, contacts_only=False):
+    def _decide(self, t, head_pose):
+        """An idle decision: dwell on salient contacts if there are any, else orient freely."""
         cfg = self.cfg
-        world, sal, contact = self.salience(t, head_pose, noise=not contacts_only)
+        world, sal, contact = self.salience(t, head_pose, noise=False)
+        peak = float(sal.max()) if len(sal) else -np.inf
+        if peak > cfg.threshold and not (self.dwelling and t - self.t_dwell > cfg.dwell_timeout):
+            if not self.dwelling:
+                self.dwelling, self.t_dwell = True, t
+                self.counts["dwells"] += 1
+            self.last_map = (world, sal)
+            if self._orient(t, head_pose, world, sal, contact, cfg.ior_contact_target):
+                return
+        else:
+            if self.dwelling:
+                if peak > cfg.threshold:  # the safety net: inhibit the whole touched place
+                    self.counts["dwell_timeouts"] += 1
+                    self.ior.deposit(head_pose[None, :2], [2 * cfg.ior_target])
+                self._end_dwell(t)
+            world, sal, contact = self.salience(t, head_pose, noise=True)
+            self.last_map = (world, sal)
+            if self._orient(t, head_pose, world, sal, contact, cfg.ior_target):
+                return
+        if t - self.t_mode > cfg.idle_timeout:
+            self._recover(t)
+
+    def _interrupt(self, t, head_pose):
+        """A new contact during an orient: orient to it instead (a contact-only map)."""
+        world, sal, contact = self.salience(t, head_pose, noise=False)
         self.last_map = (world, sal)
+        if self._orient(t, head_pose, world, sal, contact, self.cfg.ior_contact_target) \
+                and not self.dwelling:
+            self.dwelling, self.t_dwell = True, t
+            self.counts["dwells"] += 1
+
+    def _end_dwell(self, t):
+        self.dwelling = False
+        self.counts["dwell_seconds"] = round(self.counts["dwell_seconds"] + t - self.t_dwell, 6)
+
+    def _orient(self, t, head_pose, world, sal, contact, ior) -> bool:
+        """Orient to the most salient cell above threshold whose goal fits; True if started."""
+        cfg = self.cfg
         order = np.argsort(-sal, kind="stable")[:8]
         reach = self._reach
         for k in order:
             if not sal[k] > cfg.threshold:
                 break
-            base, heading = self._goal_for(world[k], head_pose, reach)
-            if self._goal_ok(base, heading, reach):
-                self._start("orient", t, (base[0], base[1], heading), world[k])
-                self.ior.deposit(world[k][None], [cfg.ior_target])
-                self.counts["orients"] += 1
-                if contact[k] > cfg.threshold * 0.5:
-                    self.counts["contact_orients"] += 1
-                return
+            for point, standoff in self._approaches(world[k], head_pose):
+                base, heading = self._goal_for(point, head_pose, reach, standoff)
+                if self._goal_ok(base, heading, reach):
+                    self._start("orient", t, (base[0], base[1], heading), world[k])
+                    first = min(ior, cfg.ior_contact_target)
+                    self.ior.deposit(world[k][None], [first])
+                    self.pending = (world[k].copy(), ior - first) if ior > first else None
+                    self.t_arrive = None
+                    self.exploring = ior <= cfg.ior_contact_target
+                    self.counts["orients"] += 1
+                    if contact[k] > cfg.threshold * 0.5:
+                        self.counts["contact_orients"] += 1
+                    return True
             self.counts["skipped_targets"] += 1
             self.ior.deposit(world[k][None], [0.5 * cfg.ior_target])
-        if not contacts_only and t - self.t_mode > cfg.idle_timeout:
-            self._recover(t)
+        return False
 
     def _start(self, mode, t, goal=None, target=None):
         self.mode, self.goal, self.target = mode, goal, target
@@ -271,6 +420,8 @@ class TactileAttention:
         back to where it was at least ``retrace_distance`` metres away along its own path.
         """
         self.counts["recoveries"] += 1
+        if self.dwelling:
+            self._end_dwell(t)
         x, y, th = self._base
         cfg = self.cfg
         here = np.array([x, y])
@@ -327,6 +478,11 @@ class TactileAttention:
             x, y = x + step * dx / dist, y + step * dy / dist
         return x, y, th_new, yaw_new
 
+    def _arrive(self, t):
+        if self.mode == "orient":
+            self.t_arrive = t
+        self._start("idle", t)
+
     def _error(self, robot):
         gx, gy, gh = self.goal
         return (math.hypot(gx - robot.x, gy - robot.y) + 0.3 * abs(_wrap(gh - robot.theta))
@@ -342,7 +498,7 @@ class TactileAttention:
             return
         err = self._error(robot)
         if err < 0.03:
-            self._start("idle", t)
+            self._arrive(t)
             return
         if self.window is None:
             self.window = (t, err)
@@ -351,7 +507,14 @@ class TactileAttention:
             self.window = (t, err)
             if stalled or t - self.t_mode > cfg.orient_timeout:
                 if self.mode == "orient" and err < 0.15:  # close enough: the goal is in contact
-                    self._start("idle", t)
+                    self._arrive(t)
+                    return
+                if self.mode == "orient" and self.exploring:
+                    # an exploration of a touched surface that the surface itself stops: the
+                    # robot is not stuck, the orient ends there and its target is inhibited
+                    self.counts["blocked_explorations"] += 1
+                    self.ior.deposit(np.asarray(self.target)[None], [2 * cfg.ior_contact_target])
+                    self._arrive(t)
                     return
                 self.counts["stalls"] += 1
                 if self.target is not None:

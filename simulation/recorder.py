@@ -23,7 +23,7 @@ from simulation import _pb
 from simulation.attention import AttentionConfig, TactileAttention
 from simulation.cameras import CameraConfig, Eyes
 from simulation.robot import WORLD_MASK, Robot, RobotGeometry
-from simulation.whiskers import WhiskerArray, WhiskerConfig
+from simulation.whiskers import WhiskerArray, WhiskerConfig, peak_reach
 
 
 @dataclass(frozen=True)
@@ -164,7 +164,8 @@ class WhiskEyeSim:
         att = TactileAttention(self.arena, self.rng, self.attention_cfg,
                                base_radius=robot.geom.base_radius, nose=robot.geom.nose,
                                region=region, probe=self._probe,
-                               fits=lambda x, y, th: not robot.collides(x, y, th, 0.0))
+                               fits=lambda x, y, th: not robot.collides(x, y, th, 0.0),
+                               whisker_reach=peak_reach(wh.cfg))
         self.behaviour = att
         h, w = self.camera_cfg.height, self.camera_cfg.width
         out = {"visual": np.zeros((n, h, w, 3), np.uint8),

@@ -105,6 +105,20 @@ def whisker_layout(cfg: WhiskerConfig):
             "column": np.array(col_i), "row": np.array(row_i)}
 
 
+def peak_reach(cfg: WhiskerConfig) -> np.ndarray:
+    """Forward reach (m ahead of the yaw joint) of each column's tips at peak protraction.
+
+    At peak protraction every whisker stands at ``splay - theta_peak`` off the forward axis
+    (``theta_peak = min(A + bias, joint_limit)``); the reach of a column is the smallest
+    ``base_x + length * cos(angle)`` over its six whiskers (the sweep planes' roll about the
+    head's x axis does not change it). Returns an array of shape (4,), front column first.
+    """
+    lay = whisker_layout(cfg)
+    peak = min(cfg.amplitude + cfg.bias, cfg.joint_limit)
+    tip = lay["base"][:, 0] + lay["length"] * np.cos(cfg.splay - peak)
+    return np.array([tip[lay["column"] == c].min() for c in range(N_COLUMNS)])
+
+
 def drive_angle(cfg: WhiskerConfig, t):
     """Commanded protraction at time ``t`` (s): ``A cos(2 pi f t + pi) + bias``, joint-limited."""
     raw = cfg.amplitude * np.cos(2 * np.pi * cfg.frequency * np.asarray(t) + np.pi) + cfg.bias
