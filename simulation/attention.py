@@ -57,7 +57,7 @@ class AttentionConfig:
     map_bearings: tuple = (-2.6, 2.6, 21)     # from, to, count (radians off the nose)
     threshold: float = 1.0
     contact_gain: float = 2.0
-    contact_half_life: float = 0.5
+    contact_half_life: float = 1.0
     contact_sigma: float = 0.1
     ramp_time: float = 5.0
     ior_gain: float = 1.0
@@ -91,7 +91,7 @@ class AttentionConfig:
     #: inhibition of return per second of touching, spread over the touched points: the places
     #: being explored lose salience, so a dwell on one place ends after
     #: ``(contact_gain - threshold) / ior_explore_rate`` = 4 s, i.e. "a few whisks" at 1 Hz
-    ior_explore_rate: float = 0.25
+    ior_explore_rate: float = 0.125
     #: longest dwell (s) before it is ended regardless (a safety net; inhibition of return
     #: normally ends a dwell well before): 30 whisks
     dwell_timeout: float = 30.0
@@ -237,8 +237,9 @@ class TactileAttention:
         self.window = None         # (t, error) at the start of the current progress window
         self.counts = {"orients": 0, "contact_orients": 0, "stalls": 0, "recoveries": 0,
                        "skipped_targets": 0, "retraces": 0, "dwells": 0, "dwell_seconds": 0.0,
-                       "dwell_timeouts": 0, "blocked_explorations": 0}
+                       "dwell_timeouts": 0, "blocked_orients": 0}
         self.exploring = False     # the current orient explores a touched surface
+        self.t_touch = -np.inf     # when a whisker last touched
         self.dwelling = False      # a dwell: contacts above threshold hold attention
         self.t_dwell = 0.0
         self.pending = None        # (target, inhibition) left for an orient's arrival
@@ -317,6 +318,8 @@ class TactileAttention:
     # -- the behaviour loop ----------------------------------------------------------------------
     def observe(self, t, head_pose, contact_points, strengths):
         """Called every tick: store contacts, decay memories and decide at decision times."""
+        if len(contact_points):
+            self.t_touch = t
         if t + 1e-9 < self.t_next_decision:
             return
         cfg = self.cfg
@@ -483,6 +486,14 @@ class TactileAttention:
             self.t_arrive = t
         self._start("idle", t)
 
+    def _head_error(self, robot):
+        """Distance of the head from where the orient's goal puts it, plus its heading error."""
+        gx, gy, gh = self.goal
+        reach = robot.neck_reach
+        hx, hy, hth = robot.head_pose()
+        return (math.hypot(gx + reach * math.cos(gh) - hx, gy + reach * math.sin(gh) - hy)
+                + 0.3 * abs(_wrap(gh - hth)))
+
     def _error(self, robot):
         gx, gy, gh = self.goal
         return (math.hypot(gx - robot.x, gy - robot.y) + 0.3 * abs(_wrap(gh - robot.theta))
@@ -509,11 +520,15 @@ class TactileAttention:
                 if self.mode == "orient" and err < 0.15:  # close enough: the goal is in contact
                     self._arrive(t)
                     return
-                if self.mode == "orient" and self.exploring:
-                    # an exploration of a touched surface that the surface itself stops: the
-                    # robot is not stuck, the orient ends there and its target is inhibited
-                    self.counts["blocked_explorations"] += 1
-                    self.ior.deposit(np.asarray(self.target)[None], [2 * cfg.ior_contact_target])
+                if self.mode == "orient" and self._head_error(robot) < 0.05:
+                    self._arrive(t)  # the head is in place; only the base's final turn is left
+                    return
+                if self.mode == "orient" and (self.exploring or t - self.t_touch < 1.0):
+                    # an orient that a surface the whiskers touch has stopped (within the last
+                    # whisk): the robot is not stuck; the orient ends there, its target inhibited
+                    self.counts["blocked_orients"] += 1
+                    amount = cfg.ior_contact_target if self.exploring else cfg.ior_target
+                    self.ior.deposit(np.asarray(self.target)[None], [2 * amount])
                     self._arrive(t)
                     return
                 self.counts["stalls"] += 1
