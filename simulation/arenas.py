@@ -273,19 +273,23 @@ SIM_OPENINGS = [("x", 0.0, -2.1, -1.0),   # SW <-> SE, in the wall x = 0
 QUADRANTS = {"SW": (-5.0, 0.0, -3.0, 0.0), "SE": (0.0, 5.0, -3.0, 0.0),
              "NW": (-5.0, 0.0, 0.0, 3.0), "NE": (0.0, 5.0, 0.0, 3.0)}
 _C = COLOURS
+#: each quadrant has its own colours AND its own kind of objects, so that touch alone (which
+#: cannot see colour) can tell the quadrants apart: SW large blocks, SE thin posts, NW long thin
+#: boards, NE an L-shaped corner and a wide cylinder. Every object stands at least 0.6 m clear
+#: of the start poses and of the openings between quadrants.
 SIM_OBJECTS = [
-    # SW: red and yellow
-    box(-3.6, -1.6, 0.6, 0.6, _C["red"], yaw=0.3), cylinder(-1.4, -2.0, 0.25, _C["yellow"]),
-    cylinder(-2.7, -1.3, 0.2, _C["red"]), box(-4.2, -0.6, 0.4, 0.8, _C["yellow"]),
-    # SE: green and cyan
-    cylinder(1.6, -1.5, 0.3, _C["green"]), box(3.4, -2.0, 0.8, 0.4, _C["cyan"], yaw=-0.4),
-    box(3.8, -0.7, 0.5, 0.5, _C["green"]), cylinder(2.6, -1.2, 0.15, _C["cyan"]),
-    # NW: blue and orange
-    box(-1.5, 1.4, 0.5, 0.5, _C["blue"], yaw=0.7), cylinder(-3.5, 2.0, 0.25, _C["orange"]),
-    box(-4.0, 0.9, 0.6, 0.4, _C["orange"]), cylinder(-2.4, 2.3, 0.15, _C["blue"]),
-    # NE: magenta and purple
-    cylinder(2.0, 1.0, 0.3, _C["magenta"]), box(3.6, 1.8, 0.6, 0.6, _C["purple"], yaw=0.2),
-    box(1.3, 2.3, 0.8, 0.3, _C["purple"]), cylinder(4.0, 0.7, 0.2, _C["magenta"]),
+    # SW, red and yellow: large blocks (a 0.8 m square box, a wide box, a 0.35 m cylinder)
+    box(-4.0, -1.8, 0.8, 0.8, _C["red"], yaw=0.3), cylinder(-1.3, -2.0, 0.35, _C["yellow"]),
+    box(-3.3, -0.8, 0.7, 0.5, _C["yellow"], yaw=-0.3),
+    # SE, green and cyan: thin posts (cylinders of radius 0.08 to 0.12)
+    cylinder(1.4, -1.7, 0.10, _C["green"]), cylinder(2.2, -0.8, 0.08, _C["cyan"]),
+    cylinder(3.3, -2.0, 0.12, _C["cyan"]), cylinder(3.9, -0.8, 0.10, _C["green"]),
+    # NW, blue and orange: long thin boards (0.08 m thick)
+    box(-1.8, 1.5, 1.2, 0.08, _C["blue"], yaw=0.5), box(-3.9, 1.0, 0.08, 1.0, _C["orange"]),
+    box(-4.1, 2.2, 0.8, 0.08, _C["orange"], yaw=0.9),
+    # NE, magenta and purple: an L-shaped corner (two 0.8 m arms) and a wide cylinder
+    box(2.0, 2.0, 0.8, 0.15, _C["magenta"]), box(1.6, 1.6, 0.15, 0.8, _C["magenta"]),
+    cylinder(3.5, 1.3, 0.35, _C["purple"]),
 ]
 
 

@@ -448,7 +448,8 @@ class TactileAttention:
             dist = float(np.clip(free[k] - self.base_radius - 0.1, 0.05, 0.5))
             heading = float(dirs[k])
             gx, gy = x + dist * np.cos(heading), y + dist * np.sin(heading)
-            self._start("recover", t, (gx, gy, heading))
+            # back off without turning: near a surface a turn swings the head into it
+            self._start("recover", t, (gx, gy, th))
         else:
             turn = self.rng.choice([-1.0, 1.0]) * self.rng.uniform(np.pi / 2, np.pi)
             self._start("recover", t, (x, y, float(wrap_angle(th + turn))))
@@ -517,7 +518,7 @@ class TactileAttention:
             stalled = self.window[1] - err < cfg.stall_progress
             self.window = (t, err)
             if stalled or t - self.t_mode > cfg.orient_timeout:
-                if self.mode == "orient" and err < 0.15:  # close enough: the goal is in contact
+                if err < 0.15:  # close enough: the goal is in contact (or the way out taken)
                     self._arrive(t)
                     return
                 if self.mode == "orient" and self._head_error(robot) < 0.05:
