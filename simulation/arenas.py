@@ -274,21 +274,22 @@ QUADRANTS = {"SW": (-5.0, 0.0, -3.0, 0.0), "SE": (0.0, 5.0, -3.0, 0.0),
              "NW": (-5.0, 0.0, 0.0, 3.0), "NE": (0.0, 5.0, 0.0, 3.0)}
 _C = COLOURS
 #: each quadrant has its own colours AND its own kind of objects, so that touch alone (which
-#: cannot see colour) can tell the quadrants apart: SW large blocks, SE thin posts, NW long thin
+#: cannot see colour) can tell the quadrants apart: SW large blocks, SE posts, NW long thin
 #: boards, NE an L-shaped corner and a wide cylinder. Every object stands at least 0.6 m clear
 #: of the start poses and of the openings between quadrants.
 SIM_OBJECTS = [
     # SW, red and yellow: large blocks (a 0.8 m square box, a wide box, a 0.35 m cylinder)
     box(-4.0, -1.8, 0.8, 0.8, _C["red"], yaw=0.3), cylinder(-1.3, -2.0, 0.35, _C["yellow"]),
     box(-3.3, -0.8, 0.7, 0.5, _C["yellow"], yaw=-0.3),
-    # SE, green and cyan: thin posts (cylinders of radius 0.08 to 0.12)
-    cylinder(1.4, -1.7, 0.10, _C["green"]), cylinder(2.2, -0.8, 0.08, _C["cyan"]),
-    cylinder(3.3, -2.0, 0.12, _C["cyan"]), cylinder(3.9, -0.8, 0.10, _C["green"]),
-    # NW, blue and orange: long thin boards (0.08 m thick)
-    box(-1.8, 1.5, 1.2, 0.08, _C["blue"], yaw=0.5), box(-3.9, 1.0, 0.08, 1.0, _C["orange"]),
-    box(-4.1, 2.2, 0.8, 0.08, _C["orange"], yaw=0.9),
-    # NE, magenta and purple: an L-shaped corner (two 0.8 m arms) and a wide cylinder
-    box(2.0, 2.0, 0.8, 0.15, _C["magenta"]), box(1.6, 1.6, 0.15, 0.8, _C["magenta"]),
+    # SE, green and cyan: posts (cylinders of radius 0.12 to 0.2), about 1 m apart
+    cylinder(1.3, -1.9, 0.15, _C["green"]), cylinder(1.7, -0.7, 0.12, _C["cyan"]),
+    cylinder(2.6, -1.3, 0.18, _C["green"]), cylinder(3.4, -2.2, 0.15, _C["cyan"]),
+    cylinder(3.8, -0.8, 0.20, _C["green"]),
+    # NW, blue and orange: long thin boards (0.08 m thick, 1 to 1.6 m long)
+    box(-1.8, 1.5, 1.6, 0.08, _C["blue"], yaw=0.5), box(-3.9, 1.0, 0.08, 1.2, _C["orange"]),
+    box(-4.1, 2.2, 1.0, 0.08, _C["orange"], yaw=0.9),
+    # NE, magenta and purple: an L-shaped corner (two 1 m arms) and a wide cylinder
+    box(2.0, 2.1, 1.0, 0.15, _C["magenta"]), box(1.5, 1.6, 0.15, 1.0, _C["magenta"]),
     cylinder(3.5, 1.3, 0.35, _C["purple"]),
 ]
 
