@@ -9,17 +9,34 @@ Every ``decision_period`` seconds a head-centred salience map (a polar grid arou
   fades with a half-life of ``contact_half_life`` (so contacts raise salience where they are);
 * ``U``: fresh uniform noise per cell, the endogenous salience, growing with the time since the
   last orient;
-* ``I``: inhibition of return, a world-frame memory of recent orient targets and of the places
-  the head has been (marked every ``visit_spacing`` metres of head travel), fading with a half-life of ``ior_half_life``.
+* ``I``: inhibition of return, a world-frame memory of orient targets, of the places the head
+  has been (marked every ``visit_spacing`` metres of head travel) and of the places being
+  touched (``ior_explore_rate`` per second of touching), fading with a half-life of
+  ``ior_half_life``.
 
-When the peak of ``S`` crosses ``threshold`` the robot orients: it brings its nose toward that
-point, stopping ``standoff`` metres short of it (neck yaw first, the base turning and translating
-after it). While an orient is under way only a new contact can interrupt it (a contact-only map,
-after ``interrupt_after`` seconds). Candidate points whose stand-off pose would not fit in the arena (or lies outside the
-exploration ``region``) are skipped and inhibited. Stalls (no progress for ``stall_window``
-seconds, an orient lasting over ``orient_timeout``, or no orient for ``idle_timeout``) are
-detected and recovered from by backing off along the freest direction found by ray probes, or
-turning on the spot.
+When the peak of ``S`` crosses ``threshold`` the robot orients: it brings its nose onto that
+point, stopping ``standoff`` short of it, a gap derived from the whisker geometry so that the
+short front whiskers reach the surface at peak protraction (neck yaw first, the base turning and
+translating after it). If a wall or object lies on the straight line to the point (the point is
+behind or inside it), the orient aims at the surface where that line meets it: the robot goes
+toward the point until its whiskers meet what is in the way. Only the base keeps a wide
+clearance in the goal check; the head and snout may come as close as the robot's collision
+clearance. A point whose approach does not fit (the robot's full collision check) is skipped and
+inhibited.
+
+**Dwell.** While a touched place is salient above threshold in the contact-only map (no noise)
+the robot dwells: it makes small exploratory orients to the most salient touched points (each
+inhibiting its target by ``ior_contact_target``), and touching inhibits the touched places, so
+inhibition of return ends the dwell after a few whisks and the endogenous salience takes over
+again. An orient's full inhibition (``ior_target``) is laid on its target only if nothing was
+touched within ``arrival_window`` of arriving: an empty place is explored at a glance.
+
+While an orient is under way only a new contact can interrupt it (a contact-only map, after
+``interrupt_after`` seconds). An orient that a touched surface stops (no progress while a whisker
+touched within the last whisk) ends there, counted as ``blocked_orients``. Stalls (no progress
+for ``stall_window`` seconds, an orient lasting over ``orient_timeout``, or no orient for
+``idle_timeout``) are detected and recovered from by backing off along the freest direction
+found by ray probes, turning on the spot, or retracing the path.
 """
 
 from __future__ import annotations
@@ -56,6 +73,9 @@ class AttentionConfig:
     map_radii: tuple = (0.25, 1.6, 10)        # from, to, count
     map_bearings: tuple = (-2.6, 2.6, 21)     # from, to, count (radians off the nose)
     threshold: float = 1.0
+    #: 2.0: a firm contact (strength 1) must stay above ``threshold`` against the inhibition the
+    #: approach to it leaves (its own target, 0.25, and the last visit marks, about 0.25), or no
+    #: orient could end in a dwell
     contact_gain: float = 2.0
     contact_half_life: float = 1.0
     contact_sigma: float = 0.1
@@ -80,17 +100,23 @@ class AttentionConfig:
     #: 0.5: midway between the nose touching and the short whiskers losing the surface, the
     #: same margin either side for surfaces met at an angle and for the orient's tolerance
     standoff_fraction: float = 0.5
+    #: an orient has arrived when its goal error (metres of base position plus 0.3 x radians
+    #: of heading and of neck yaw) falls below this: 1 cm, well inside the stand-off's margin,
+    #: so that the robot does not stop short of where the short whiskers reach
+    arrive_tolerance: float = 0.01
     #: clearance (m) an orient goal must leave between the nose and every surface in the 2-D
     #: check; the robot's own collision clearance (1 cm) guards the rest, so the head and snout
     #: may come close to a surface while the base keeps ``base_radius`` + 4 cm
     nose_margin: float = 0.005
-    #: inhibition a contact-driven orient leaves at its target: half the margin by which a firm
-    #: contact's salience (``contact_gain``) exceeds ``threshold``, so that two explorations of
-    #: the same place use it up and attention moves along the object, then off it
+    #: inhibition a contact-driven (exploratory) orient leaves at its target: a quarter of the
+    #: margin by which a firm contact's salience (``contact_gain``) exceeds ``threshold``, so
+    #: that a dwell explores a few neighbouring points of what it touches before moving on
     ior_contact_target: float = 0.25
-    #: inhibition of return per second of touching, spread over the touched points: the places
-    #: being explored lose salience, so a dwell on one place ends after
-    #: ``(contact_gain - threshold) / ior_explore_rate`` = 4 s, i.e. "a few whisks" at 1 Hz
+    #: inhibition of return per second of touching, laid where the touches are: the places
+    #: being explored lose salience. A firm contact exceeds ``threshold`` by
+    #: ``contact_gain - threshold`` = 1.0, of which the approach itself (the target and the
+    #: last visit marks) takes about 0.5; the rest lasts 0.5 / 0.125 = 4 s, "a few whisks" at
+    #: 1 Hz, even on a place no exploratory orient moves on from
     ior_explore_rate: float = 0.125
     #: longest dwell (s) before it is ended regardless (a safety net; inhibition of return
     #: normally ends a dwell well before): 30 whisks
@@ -281,24 +307,22 @@ class TactileAttention:
     def _approaches(self, target, head_pose):
         """(point, stand-off) pairs to try for an orient to ``target``, best first.
 
-        The target itself at each stand-off; then, if a surface lies on the straight line from
-        the head to the target (the target is behind or inside a wall or object), the point
-        where that line meets the surface: the robot heads for the target and stops where its
-        whiskers meet what is in the way.
+        If a surface lies on the straight line from the head to the target (the target is
+        behind or inside a wall or object), the point where that line meets the surface: the
+        robot heads for the target and stops where its whiskers meet what is in the way.
+        Otherwise the target itself. Each at every stand-off of :attr:`standoffs` in turn.
         """
-        for standoff in self.standoffs:
-            yield target, standoff
+        point = target
         head = np.asarray(head_pose[:2], dtype=np.float64)
         span = float(np.hypot(*(target - head)))
-        if span <= self.nose:
-            return
-        u = (target - head) / span
-        s = np.arange(self.nose, span, 0.01)
-        hit = np.flatnonzero(self.arena.distance(head + s[:, None] * u) <= 0.005)
-        if hit.size:
-            surface = head + s[hit[0]] * u
-            for standoff in self.standoffs:
-                yield surface, standoff
+        if span > self.nose:
+            u = (target - head) / span
+            s = np.append(np.arange(self.nose, span, 0.01), span)
+            hit = np.flatnonzero(self.arena.distance(head + s[:, None] * u) <= 0.005)
+            if hit.size:
+                point = head + s[hit[0]] * u
+        for standoff in self.standoffs:
+            yield point, standoff
 
     def _goal_ok(self, base, heading, reach):
         head = base + reach * np.array([np.cos(heading), np.sin(heading)])
@@ -509,7 +533,7 @@ class TactileAttention:
         if self.mode == "idle":
             return
         err = self._error(robot)
-        if err < 0.03:
+        if err < cfg.arrive_tolerance:
             self._arrive(t)
             return
         if self.window is None:

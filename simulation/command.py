@@ -73,13 +73,12 @@ def print_diagnostics(suite: dict) -> None:
     from multipred.data import Preprocessor
     from multipred.experiments.data_report import suite_diagnostics
 
-    usable = {name: ds for name, ds in suite.items() if len(ds) >= 3}
-    small = [name for name in suite if name not in usable]
-    if not usable:
+    pre = Preprocessor().fit(suite.get("train", next(iter(suite.values()))))
+    diag = suite_diagnostics(suite, pre)
+    small = [name for name in suite if name not in diag]
+    if not diag:
         print("data diagnostics skipped: every set has fewer than 3 samples")
         return
-    pre = Preprocessor().fit(suite.get("train", next(iter(suite.values()))))
-    diag = suite_diagnostics(usable, pre)
     print("data diagnostics (raw features, rowwise RSA against the pose RDM, p < 0.001):")
     for line in format_diagnostics(diag):
         print("  " + line)

@@ -16,7 +16,9 @@ LABEL = {"tactile": "touch alone", "visual": "vision alone", RANDOM: "random con
 
 def suite_diagnostics(sets: Mapping, preprocessor=None, *, alpha: float = 0.001,
                       seed: int = 0) -> dict:
-    """Diagnostics of every set of a suite (``{name: Dataset}``).
+    """Diagnostics of every set of a suite (``{name: Dataset}``) with at least 3 samples.
+
+    Sets with fewer than 3 samples (too few for an RSA) are left out of the result.
 
     Parameters
     ----------
@@ -38,6 +40,8 @@ def suite_diagnostics(sets: Mapping, preprocessor=None, *, alpha: float = 0.001,
         preprocessor = Preprocessor().fit(sets.get("train", next(iter(sets.values()))))
     arrays = {}
     for name, ds in sets.items():
+        if len(ds) < 3:
+            continue
         x = preprocessor.transform(ds)
         arrays[name] = {"features": {m: x[m] for m in ("tactile", "visual") if m in x},
                         "poses": ds.poses, "contacts": ds.contacts}

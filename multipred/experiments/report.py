@@ -43,9 +43,11 @@ def git_commit() -> str | None:
 
 
 def build_metrics(*, suite, profile, sets, test_names, metrics, stages, seed, data,
-                  command: str | None = None) -> dict:
+                  command: str | None = None, data_diagnostics: dict | None = None) -> dict:
     """Everything the report shows, as one JSON-able dict; ``command`` is the command line that
-    started the run (``None``: a library call)."""
+    started the run (``None``: a library call); ``data_diagnostics`` what each set's senses hold
+    (:func:`multipred.experiments.data_report.suite_diagnostics`), stored under
+    ``metrics["data"]["diagnostics"]``."""
     return {
         "run": {"suite": suite, "profile": profile.name, "seed": seed,
                 "data": str(data) if data is not None else "simulated",
@@ -53,7 +55,8 @@ def build_metrics(*, suite, profile, sets, test_names, metrics, stages, seed, da
                 "multipred_version": multipred.__version__, "commit": git_commit(),
                 "python": platform.python_version(), "machine": platform.machine()},
         "settings": profile.to_dict(),
-        "data": {name: len(ds) for name, ds in sets.items()},
+        "data": {"sizes": {name: len(ds) for name, ds in sets.items()},
+                 "diagnostics": data_diagnostics or {}},
         "test_sets": list(test_names),
         "models": metrics,
         "paper": {"physical_rsa": PHYSICAL_RSA, "sim_roc": SIM_ROC},
@@ -98,7 +101,12 @@ def render_markdown(m: dict, figures: list[tuple[str, str]]) -> str:
     lines += [f"- command: `{run['command']}`" if run["command"] else "- command: (library call)",
               f"- multipred {run['multipred_version']}, commit `{run['commit']}`, seed {run['seed']}",
               f"- data: {run['data']}; sets: "
-              + ", ".join(f"{k} ({v})" for k, v in m["data"].items()), ""]
+              + ", ".join(f"{k} ({v})" for k, v in m["data"]["sizes"].items()), ""]
+    if m["data"].get("diagnostics"):
+        from multipred.experiments.data_report import diagnostics_markdown
+
+        lines += ["## The data: what each sense holds before any model", ""]
+        lines += diagnostics_markdown(m["data"]["diagnostics"], m["settings"]["rsa_alpha"]) + [""]
     lines += ["## Place recognition: rowwise RSA", "",
               ("Spearman's rho between each sample's row of the representation RDM (1 - Pearson) "
               "and of the pose RDM, pooled over all test sets; *significant* counts samples with "

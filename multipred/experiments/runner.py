@@ -146,6 +146,9 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
     train_inputs = _inputs(pre, sets["train"], prof)
     tests = {n: _inputs(pre, sets[n], prof) for n in test_names}
     poses = {n: np.asarray(sets[n].poses, np.float64) for n in test_names}
+    from multipred.experiments.data_report import suite_diagnostics
+
+    data_diagnostics = suite_diagnostics(sets, pre, alpha=prof.rsa_alpha, seed=seed)
 
     # 3. models and 4. evaluation -----------------------------------------------------------
     from multipred.experiments.evaluate import evaluate_model
@@ -189,7 +192,7 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
     def base_metrics(stage_results):
         return build_metrics(suite=suite, profile=prof, sets=sets, test_names=test_names,
                              metrics=all_metrics, stages=stage_results, seed=seed, data=data,
-                             command=command)
+                             command=command, data_diagnostics=data_diagnostics)
 
     def make_figures(folder: Path):
         captions = write_figures(folder, base_metrics(cache.results), sets, eval_dirs)
