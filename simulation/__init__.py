@@ -13,7 +13,7 @@ from simulation.whiskers import WhiskerConfig
 
 #: version of what the simulator generates: bump it whenever a change alters the generated data,
 #: so that cached data sets (``multipred reproduce`` keys its data stage on it) are regenerated
-DATA_VERSION = 1
+DATA_VERSION = 2
 
 __all__ = ["DATA_VERSION", "Arena", "AttentionConfig", "CameraConfig", "OdometryConfig", "WhiskEyeSim",
            "WhiskerConfig", "generate_suite", "get_arena", "physical_arena", "sim_arena"]

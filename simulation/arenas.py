@@ -280,17 +280,17 @@ _C = COLOURS
 SIM_OBJECTS = [
     # SW, red and yellow: large blocks (a 0.8 m square box, a wide box, a 0.35 m cylinder)
     box(-4.0, -1.8, 0.8, 0.8, _C["red"], yaw=0.3), cylinder(-1.3, -2.0, 0.35, _C["yellow"]),
-    box(-3.3, -0.8, 0.7, 0.5, _C["yellow"], yaw=-0.3),
+    box(-3.3, -0.8, 0.7, 0.5, _C["yellow"], yaw=-0.3), cylinder(-2.3, -1.3, 0.3, _C["red"]),
     # SE, green and cyan: posts (cylinders of radius 0.12 to 0.2), about 1 m apart
     cylinder(1.3, -1.9, 0.15, _C["green"]), cylinder(1.7, -0.7, 0.12, _C["cyan"]),
     cylinder(2.6, -1.3, 0.18, _C["green"]), cylinder(3.4, -2.2, 0.15, _C["cyan"]),
-    cylinder(3.8, -0.8, 0.20, _C["green"]),
+    cylinder(3.8, -0.8, 0.20, _C["green"]), cylinder(0.9, -0.6, 0.14, _C["cyan"]),
     # NW, blue and orange: long thin boards (0.08 m thick, 1 to 1.6 m long)
     box(-1.8, 1.5, 1.6, 0.08, _C["blue"], yaw=0.5), box(-3.9, 1.0, 0.08, 1.2, _C["orange"]),
-    box(-4.1, 2.2, 1.0, 0.08, _C["orange"], yaw=0.9),
+    box(-4.1, 2.2, 1.0, 0.08, _C["orange"], yaw=0.9), box(-1.0, 0.8, 0.9, 0.08, _C["blue"], yaw=-0.4),
     # NE, magenta and purple: an L-shaped corner (two 1 m arms) and a wide cylinder
     box(2.0, 2.1, 1.0, 0.15, _C["magenta"]), box(1.5, 1.6, 0.15, 1.0, _C["magenta"]),
-    cylinder(3.5, 1.3, 0.35, _C["purple"]),
+    cylinder(3.5, 1.3, 0.35, _C["purple"]), cylinder(3.2, 2.4, 0.2, _C["magenta"]),
 ]
 
 

@@ -65,8 +65,8 @@ def test_dwell_on_a_touched_place_ends_by_inhibition_of_return():
 
 
 pybullet = pytest.importorskip("pybullet")
-from simulation import WhiskEyeSim  # noqa: E402
-from simulation.suites import SUITES, batch_seed  # noqa: E402
+from simulation import WhiskEyeSim
+from simulation.suites import SUITES, batch_seed
 
 
 def test_orient_onto_a_wall_brings_the_short_whiskers_to_bear():

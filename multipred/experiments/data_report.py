@@ -7,6 +7,7 @@ head poses and the contact flags) and renders the result as Markdown.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 from multipred.analysis.diagnostics import RANDOM, data_diagnostics
@@ -45,11 +46,19 @@ def suite_diagnostics(sets: Mapping, preprocessor=None, *, alpha: float = 0.001,
         x = preprocessor.transform(ds)
         arrays[name] = {"features": {m: x[m] for m in ("tactile", "visual") if m in x},
                         "poses": ds.poses, "contacts": ds.contacts}
-    return data_diagnostics(arrays, alpha=alpha, seed=seed)
+    diag = data_diagnostics(arrays, alpha=alpha, seed=seed)
+    for d in diag.values():  # JSON has no NaN: a set without any contact says None
+        if _missing(d.get("whiskers_per_contact", 0.0)):
+            d["whiskers_per_contact"] = None
+    return diag
 
 
-def _pct(x: float) -> str:
-    return "n/a" if x != x else f"{100 * x:.1f} %"
+def _missing(x) -> bool:
+    return x is None or (isinstance(x, float) and math.isnan(x))
+
+
+def _pct(x) -> str:
+    return "n/a" if _missing(x) else f"{100 * x:.1f} %"
 
 
 def diagnostics_markdown(diag: Mapping, alpha: float = 0.001) -> list[str]:
@@ -69,8 +78,8 @@ def diagnostics_markdown(diag: Mapping, alpha: float = 0.001) -> list[str]:
         cells = [f"{d['rsa'][m]['mean_rho']:.3f} / {_pct(d['rsa'][m]['fraction_significant'])}"
                  for m in mods]
         p = d["above_random"].get("tactile")
-        wpc = d.get("whiskers_per_contact", float("nan"))
-        lines.append(f"| {name} | {d['n']} | {_pct(d.get('contact_share', float('nan')))} | "
-                     f"{'n/a' if wpc != wpc else f'{wpc:.1f}'} | " + " | ".join(cells)
+        wpc = d.get("whiskers_per_contact")
+        lines.append(f"| {name} | {d['n']} | {_pct(d.get('contact_share'))} | "
+                     f"{'n/a' if _missing(wpc) else f'{wpc:.1f}'} | " + " | ".join(cells)
                      + f" | {'-' if p is None else f'{p:.1e}'} |")
     return lines
