@@ -458,10 +458,13 @@ class TactileAttention:
             self.stall_streak = 1
         self.last_stall = here
         if self.stall_streak >= 2:
-            for hx, hy, hth in reversed(self.history):
-                if math.hypot(hx - x, hy - y) >= cfg.retrace_distance:
+            # each further stall here retraces further back along the path (a retrace that
+            # stalled too must not be tried again), keeping the heading (no turn near surfaces)
+            back = cfg.retrace_distance * (self.stall_streak - 1)
+            for hx, hy, _hth in reversed(self.history):
+                if math.hypot(hx - x, hy - y) >= back:
                     self.counts["retraces"] += 1
-                    self._start("recover", t, (hx, hy, hth))
+                    self._start("recover", t, (hx, hy, th))
                     return
         if self.probe is not None and self.rng.random() < 0.8:
             dirs = th + np.pi + np.linspace(-np.pi, np.pi, 16, endpoint=False)

@@ -42,6 +42,12 @@ def test_every_artefact_exists(run_dir):
     assert set(metrics["stages"]) >= {"data", "preprocess", "train-multipred", "eval-multipred",
                                       "figures"}
     assert len(metrics["claims"]) >= 8 and "## Stage wall times" in report
+    data = metrics["data"]  # what each set's senses hold, before any model
+    assert set(data["sizes"]) == {"train"} | {f"test{i}" for i in range(1, 7)}
+    for name, d in data["diagnostics"].items():
+        assert {"n", "contact_share", "whiskers_per_contact", "rsa", "above_random"} <= set(d)
+        assert set(d["rsa"]) == {"tactile", "visual", "random"}, name
+    assert "## The data: what each sense holds before any model" in report
 
 
 @pytest.mark.slow

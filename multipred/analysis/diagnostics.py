@@ -164,8 +164,9 @@ def format_diagnostics(diag: Mapping, alpha: float = 0.001) -> list[str]:
     lines = [head]
     for set_name, d in diag.items():
         row = f"{set_name:<8}{d['n']:>6}"
-        row += f"{d.get('contact_share', float('nan')):>9.0%}"
-        row += f"{d.get('whiskers_per_contact', float('nan')):>9.1f}"
+        share, wpc = d.get("contact_share"), d.get("whiskers_per_contact")
+        row += f"{share:>9.0%}" if share is not None else f"{'n/a':>9}"
+        row += f"{wpc:>9.1f}" if wpc is not None else f"{'n/a':>9}"
         for m in names:
             r = d["rsa"][m]
             row += f"{r['mean_rho']:>12.3f} /{100 * r['fraction_significant']:>5.1f}%"
