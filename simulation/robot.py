@@ -117,7 +117,11 @@ class Robot:
 
     # -- kinematics ---------------------------------------------------------------------------
     def head_transform(self, x=None, y=None, theta=None, yaw=None):
-        """World position and rotation (3 x 3) of the head frame for a configuration."""
+        """World position and rotation (3 x 3) of the head frame for a configuration.
+
+        The last result is remembered (each tick asks for the same configuration several
+        times); the arrays returned are read-only.
+        """
         x = self.x if x is None else x
         y = self.y if y is None else y
         theta = self.theta if theta is None else theta
@@ -126,9 +130,16 @@ class Robot:
         if getattr(self, "_neck_key", None) != key:
             self._neck_key = key
             self._neck = neck_kinematics(self.geom, self.lift, self.pitch, 0.0)
+        full = (x, y, theta, yaw, key)
+        if getattr(self, "_head_key", None) == full:
+            return self._head
         pos_b, rot_tilt = self._neck
         rb = rot_z(theta)
-        return np.array([x, y, 0.0]) + rb @ pos_b, rb @ rot_tilt @ rot_z(yaw)
+        pos, rot = np.array([x, y, 0.0]) + rb @ pos_b, rb @ rot_tilt @ rot_z(yaw)
+        pos.setflags(write=False)
+        rot.setflags(write=False)
+        self._head_key, self._head = full, (pos, rot)
+        return pos, rot
 
     @property
     def neck_reach(self) -> float:
