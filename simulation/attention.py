@@ -444,7 +444,8 @@ class TactileAttention:
         """Start a recovery move: retrace, back off along the freest probed direction, or turn.
 
         A stall close to the previous one (a pocket the robot cannot turn in) sends the robot
-        back to where it was at least ``retrace_distance`` metres away along its own path.
+        back to where it was at least ``retrace_distance`` metres away along its own path (twice
+        as far on the next stall there, and so on).
         """
         self.counts["recoveries"] += 1
         if self.dwelling:
