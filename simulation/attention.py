@@ -125,8 +125,9 @@ class AttentionConfig:
     #: arena's walls take part too (the robot does not know where the boundary is), and an
     #: orient toward one stops where the whiskers meet the wall in the way
     attend_beyond_walls: bool = True
-    #: how far (m) attended points and base goals may lie outside a set's exploration region
-    #: (a point just behind the region's wall still draws the robot to that wall)
+    #: how far (m) an orient's approach point and base goal may lie outside a set's exploration
+    #: region (the map itself covers everything; a point behind the region's wall draws the
+    #: robot to that wall, a point beyond an opening is skipped)
     region_margin: float = 0.35
     max_speed: float = 0.25
     max_turn: float = 1.2
@@ -290,7 +291,7 @@ class TactileAttention:
         if noise:
             sal = sal + ramp * self.rng.random(len(world))
         ok = np.ones(len(world), bool) if cfg.attend_beyond_walls else self.arena.inside(world)
-        if self.region is not None:
+        if self.region is not None and not cfg.attend_beyond_walls:
             x0, x1, y0, y1 = self.region
             m = cfg.region_margin
             ok &= ((world[:, 0] > x0 - m) & (world[:, 0] < x1 + m) & (world[:, 1] > y0 - m)
@@ -321,6 +322,11 @@ class TactileAttention:
             hit = np.flatnonzero(self.arena.distance(head + s[:, None] * u) <= 0.005)
             if hit.size:
                 point = head + s[hit[0]] * u
+        if self.region is not None:  # the set explores its region: go nowhere outside it
+            x0, x1, y0, y1 = self.region
+            m = self.cfg.region_margin
+            if not (x0 - m < point[0] < x1 + m and y0 - m < point[1] < y1 + m):
+                return
         for standoff in self.standoffs:
             yield point, standoff
 
