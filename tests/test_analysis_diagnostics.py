@@ -68,6 +68,23 @@ def test_rsa_matches_an_independent_oracle_and_place_code_beats_random():
     assert set(summary["rsa"]) == {"tactile", "visual", "random"}
 
 
+def test_constant_rows_are_left_out_of_the_rsa_and_counted():
+    poses = _poses(20, seed=6)
+    feats = {"tactile": _place_code(poses), "visual": np.random.default_rng(7).random((20, 30))}
+    feats["visual"][[3, 11]] = 0.5  # two frames filled by one uniform wall
+    contacts = np.zeros((20, 24), bool)
+    contacts[:5, 0] = True
+    summary, rho = set_diagnostics(feats, poses, contacts)
+    assert summary["n"] == 18 and summary["n_constant"] == 2 and len(rho["tactile"]) == 18
+    assert summary["contact_share"] == 0.25  # contact statistics over every sample
+    keep = np.setdiff1d(np.arange(20), [3, 11])
+    np.testing.assert_allclose(rho["tactile"], _oracle_rowwise_rho(feats["tactile"][keep],
+                                                                   poses[keep]), atol=1e-5)
+    feats["visual"][:] = 1.0
+    with pytest.raises(ValueError, match="non-constant features"):
+        set_diagnostics(feats, poses)
+
+
 def test_suite_level_and_text():
     poses = _poses(12, seed=4)
     sets = {"test1": {"features": {"tactile": _place_code(poses)}, "poses": poses,

@@ -78,11 +78,15 @@ def set_diagnostics(features: Mapping, poses, contacts=None, *, alpha: float = 0
     Returns
     -------
     summary : dict
-        ``n``, the contact statistics, ``rsa`` (per modality and ``"random"``: mean rho and
-        fraction significant) and ``above_random`` (per modality: the one-sided Wilcoxon
-        signed-rank p of "per-sample rho above the random control's").
+        ``n`` (samples in the RSA), ``n_constant`` (samples left out of the RSA because their
+        features are constant in some modality, e.g. a camera frame filled by one wall: the
+        ``1 - Pearson`` distance is undefined for them), the contact statistics (over all
+        samples), ``rsa`` (per modality and ``"random"``: mean rho and fraction significant)
+        and ``above_random`` (per modality: the one-sided Wilcoxon signed-rank p of
+        "per-sample rho above the random control's").
     rho : dict
-        Per-sample rho arrays, by the same names as ``summary["rsa"]``.
+        Per-sample rho arrays (of the samples in the RSA), by the same names as
+        ``summary["rsa"]``.
     """
     alpha = check_positive_float(alpha, "alpha")
     random_dim = check_positive_int(random_dim, "random_dim", minimum=2)
@@ -92,11 +96,9 @@ def set_diagnostics(features: Mapping, poses, contacts=None, *, alpha: float = 0
     if RANDOM in features:
         raise ValueError(f"features must not contain a modality named {RANDOM!r} "
                          "(that name is the random control's)")
-    P = pose_rdm(poses)
-    n = P.shape[0]
-    if n < 3:
-        raise ValueError(f"poses must hold at least 3 samples for an RSA, got {n}")
-    summary: dict = {"n": n}
+    poses = check_array(poses, "poses", ndim=2, n_features=3, dtype=np.float64)
+    n = poses.shape[0]
+    summary: dict = {}
     if contacts is not None:
         c = np.asarray(contacts)
         if c.ndim != 2 or c.shape[0] != n:
@@ -108,7 +110,17 @@ def set_diagnostics(features: Mapping, poses, contacts=None, *, alpha: float = 0
         if x.shape[0] != n:
             raise ValueError(f"features[{name!r}] has {x.shape[0]} rows, poses has {n}")
         reps[name] = x
-    reps[RANDOM] = random_control(n, random_dim, seed)
+    keep = np.ones(n, bool)
+    for x in reps.values():
+        keep &= ~_constant_rows(x)
+    m = int(keep.sum())
+    if m < 3:
+        raise ValueError(f"poses must hold at least 3 samples with non-constant features for an "
+                         f"RSA, got {m} (of {n})")
+    summary = {"n": m, "n_constant": n - m, **summary}
+    reps = {name: x[keep] for name, x in reps.items()}
+    reps[RANDOM] = random_control(m, random_dim, seed)
+    P = pose_rdm(poses[keep])
     rho, summary["rsa"] = {}, {}
     for name, x in reps.items():
         res = rsa(representation_rdm(x), P, alpha=alpha, n_boot=0)
@@ -117,6 +129,13 @@ def set_diagnostics(features: Mapping, poses, contacts=None, *, alpha: float = 0
     summary["above_random"] = {name: _wilcoxon_greater(rho[name], rho[RANDOM])
                                for name in features}
     return summary, rho
+
+
+def _constant_rows(x: np.ndarray) -> np.ndarray:
+    """Rows whose values are all equal (the test the correlation distance refuses)."""
+    x = np.asarray(x, dtype=np.float64)
+    c = x - x.mean(axis=1, keepdims=True)
+    return np.sqrt(np.einsum("ij,ij->i", c, c)) <= 1e-12 * max(1.0, float(np.abs(x).max()))
 
 
 def _wilcoxon_greater(a: np.ndarray, b: np.ndarray) -> float:

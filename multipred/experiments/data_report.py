@@ -70,7 +70,9 @@ def diagnostics_markdown(diag: Mapping, alpha: float = 0.001) -> list[str]:
               "mean number of whiskers touching over those samples, and the rowwise RSA (mean "
               f"rho / share significant at p < {alpha}) of each sense's raw features (1 - Pearson "
               "RDM of the preprocessed vectors: the template baseline) and of random vectors. "
-              "*touch > random* is the one-sided Wilcoxon signed-rank p of the per-sample rho."),
+              "*touch > random* is the one-sided Wilcoxon signed-rank p of the per-sample rho. "
+              "Samples whose features are constant in a sense (a camera frame filled by one "
+              "wall) have no correlation distance and are left out of the RSA (*constant*)."),
              "", "| set | samples | contact | whiskers per contact | "
              + " | ".join(LABEL.get(m, m) for m in mods) + " | touch > random (p) |",
              "|---|---|---|---|" + "---|" * len(mods) + "---|"]
@@ -79,7 +81,8 @@ def diagnostics_markdown(diag: Mapping, alpha: float = 0.001) -> list[str]:
                  for m in mods]
         p = d["above_random"].get("tactile")
         wpc = d.get("whiskers_per_contact")
-        lines.append(f"| {name} | {d['n']} | {_pct(d.get('contact_share'))} | "
+        n = f"{d['n']}" + (f" (+{d['n_constant']} constant)" if d.get("n_constant") else "")
+        lines.append(f"| {name} | {n} | {_pct(d.get('contact_share'))} | "
                      f"{'n/a' if _missing(wpc) else f'{wpc:.1f}'} | " + " | ".join(cells)
                      + f" | {'-' if p is None else f'{p:.1e}'} |")
     return lines
