@@ -61,8 +61,10 @@ def measure(suite: str, seed: int, scale: float) -> dict:
         b = [x["behaviour"] for x in ds.meta["batches"]]
         total = {k: sum(x[k] for x in b) for k in ("stalls", "recoveries", "blocked_orients",
                                                     "dwells", "dwell_timeouts")}
+        d = dict(diag.get(name, {}))
+        d["n_rsa"] = d.pop("n", None)  # samples in the RSA (constant frames left out)
         out["sets"][name] = {"n": len(ds), **total, "stall_share": total["stalls"] / len(ds),
-                             "least_motion_30": least_motion(ds.poses), **diag.get(name, {})}
+                             "least_motion_30": least_motion(ds.poses), **d}
     if suite == "sim":
         out["overlap"] = overlaps(sets)
     return out
