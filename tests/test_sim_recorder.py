@@ -27,7 +27,7 @@ def test_never_intersects_geometry_and_stays_inside(long_run):
 def test_explores_and_touches(long_run):
     _arena, ds, _ = long_run
     steps = np.hypot(*np.diff(ds.base_poses[:, :2], axis=0).T)
-    assert steps.sum() > 4.0  # it wanders (dwelling on what it touches, so not far)
+    assert steps.sum() > 10.0  # it wanders
     assert steps.max() < 0.26 + 1e-6  # at most max_speed x 1 s between samples
     # never stuck: over any 30 s window the head moves or turns
     for i in range(0, len(ds) - 30, 10):
