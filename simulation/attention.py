@@ -63,10 +63,12 @@ def _clip(v: float, lo: float, hi: float) -> float:
 class AttentionConfig:
     """Behaviour settings (seconds, metres, radians).
 
-    The settings that bring the whiskers to bear (``standoff``, ``standoff_fraction``,
-    ``nose_margin``, ``ior_contact_target``, ``ior_explore_rate``, ``dwell_timeout``) are
-    derived from the robot's geometry and the behaviour the paper describes; the reason for
-    each default is given beside it.
+    The settings that bring the whiskers to bear (``contact_gain``, ``contact_half_life``,
+    ``ior_target`` with ``arrival_window``, ``standoff``, ``standoff_fraction``,
+    ``arrive_tolerance``, ``nose_margin``, ``ior_contact_target``, ``ior_explore_rate``,
+    ``dwell_timeout``, ``attend_beyond_walls``, ``region_margin``) are derived from the robot's
+    geometry and the behaviour the paper describes; the reason for each default is given beside
+    it.
     """
 
     decision_period: float = 0.1
