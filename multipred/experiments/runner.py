@@ -170,7 +170,9 @@ def _write_seed_report(folder: Path, results: dict, *, suite, profile, seed, mod
     shutil.copytree(fig / "figures", dest)
     metrics = build_metrics(suite=suite, profile=profile, sets=sets, test_names=test_names_of(sets),
                             metrics=model_metrics(paths, models), stages=results, seed=seed,
-                            data=data, command=command)
+                            data=data, command=command,
+                            data_diagnostics=json.loads((paths["diagnostics"] / "diagnostics.json")
+                                                        .read_text()))
     metrics["total_seconds"] = round(time.perf_counter() - t_start, 3)
     write_report(folder, metrics, fig / "figures.json")
     return json.loads((folder / "metrics.json").read_text())

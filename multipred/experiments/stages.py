@@ -22,6 +22,8 @@ from multipred.experiments.profiles import Profile
 
 #: version of the evaluation's metrics layout (2: the three RSA readings)
 EVAL_VERSION = 2
+#: version of the data diagnostics (1: contact statistics, raw-feature RSA per set)
+DIAGNOSTICS_VERSION = 1
 #: version of the figures (3: legible labels, per-set significance line)
 FIGURES_VERSION = 3
 
@@ -106,6 +108,16 @@ def make_preprocess(folder: Path, paths: dict) -> dict:
     return {"n_train": len(train)}
 
 
+def make_diagnostics(folder: Path, paths: dict, *, profile: Profile, seed: int) -> dict:
+    """What the data itself holds, per set: contact statistics and raw-feature RSA."""
+    from multipred.experiments.data_report import suite_diagnostics
+
+    sets, _names, pre, _tests, _poses = _prepared(paths, profile)
+    diag = suite_diagnostics(sets, pre, alpha=profile.rsa_alpha, seed=seed)
+    (folder / "diagnostics.json").write_text(json.dumps(diag, indent=1))
+    return {"sets": len(diag)}
+
+
 def make_train(folder: Path, paths: dict, *, model: str, profile: Profile, seed: int) -> dict:
     """Train ``model`` on the preprocessed training set (resumable from checkpoints)."""
     from multipred.data import Preprocessor
@@ -181,6 +193,9 @@ def seed_graph(*, suite: str, profile: Profile, seed: int, models, root: Path,
                "progress": progress}),
         Stage(sid("preprocess"), "preprocess", root, (sid("data"),), {"version": 1},
               make_preprocess),
+        Stage(sid("diagnostics"), "diagnostics", root, (sid("data"), sid("preprocess")),
+              {"version": DIAGNOSTICS_VERSION, "rsa_alpha": profile.rsa_alpha}, make_diagnostics,
+              {"profile": profile, "seed": seed}),
     ]
     analysis = {k: getattr(profile, k) for k in ("rsa_alpha", "pose_threshold", "n_thresholds",
                                                  "viewcell_threshold")}
