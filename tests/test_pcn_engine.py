@@ -135,3 +135,18 @@ def test_infer_many_refuses_bad_input(trained):
         net.infer_many(data)
     with pytest.raises(ValueError, match=r"datasets\[1\]"):
         net.infer_many([data, {"visual": data["visual"][:, :3]}])
+
+
+@pytest.mark.parametrize("batch_size", [4, 20, 40])
+def test_every_batch_regime_matches_the_numpy_backend(batch_size):
+    """Fused kernels (<= 16 rows), BLAS prediction with rowdot back-projection (17-32), BLAS."""
+    data = make_synthetic(45, dims={"visual": 150, "tactile": 6}, seed=6)[0]
+    data = {m: a.astype(np.float64) for m, a in data.items()}
+    nets = [MultiPredNet({"visual": [37, 4], "tactile": [5, 3]}, latent=4, cause_lr=0.02,
+                         weight_lr=0.005, seed=3, dtype="float64", backend=b)
+            for b in ("numba", "numpy")]
+    res = [net.fit(data, epochs=1, batch_size=batch_size, progress=False)
+           .infer(data, max_iter=40, tol=0.1, batch_size=batch_size) for net in nets]
+    assert np.array_equal(res[0]["n_iter"], res[1]["n_iter"])
+    assert np.max(np.abs(res[0]["latent"] - res[1]["latent"])) < 1e-10
+    assert np.max(np.abs(nets[0].weights["visual"][0] - nets[1].weights["visual"][0])) < 1e-12

@@ -20,6 +20,10 @@ from multipred.pcn import _kernels, _numpy_ops
 SMALL_BATCH = 32
 #: products with fewer multiply-adds per sample than this always use BLAS
 SMALL_PRODUCT = 4096
+#: module layers of batches at most this large run on the fused kernels (measured crossover
+#: with BLAS, one thread: fused 33-38 GFLOP/s at any batch, OpenBLAS 20 / 28 / 43 / 58 at
+#: 10 / 16 / 32 / 64 rows)
+FUSED_BATCH = 16
 #: products with at least this many multiply-adds are shared between the Numba threads
 PARALLEL_MIN = 1 << 21
 

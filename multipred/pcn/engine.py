@@ -35,7 +35,7 @@ import numpy as np
 
 from multipred._validation import check_positive_float
 from multipred.pcn import _fused_kernels, _kernels
-from multipred.pcn._ops import SMALL_BATCH, get_ops
+from multipred.pcn._ops import FUSED_BATCH, SMALL_BATCH, get_ops
 
 #: the authors' test-time criteria on per-sample MEAN squared errors: module layers input side
 #: first, then the latent -> top error of that modality
@@ -176,7 +176,10 @@ class Engine:
 
     # ------------------------------------------------------------------ buffers and causes
     def transposes(self, batch):
-        """Transposed weight copies the Numba small-batch forward product reads (else None)."""
+        """Transposed weight copies the Numba small-batch forward product reads (else None).
+
+        Module layers never get one with the Numba backend: at most ``FUSED_BATCH`` rows they
+        run on the fused kernels, above that their prediction goes through BLAS."""
         small = batch <= SMALL_BATCH
         if small not in self._transposed:
             ops = self.ops
@@ -193,7 +196,7 @@ class Engine:
 
     def fused(self, B, m, i):
         """Whether layer ``i`` of ``m`` runs on the fused kernels at batch ``B``."""
-        return self.ops.fused and self.ops.use_kernel(B, self.weights[m][i])
+        return self.ops.fused and B <= FUSED_BATCH and self.ops.use_kernel(B, self.weights[m][i])
 
     def prediction(self, st, m, i, ws):
         """``c[m][i] @ W[m][i]`` for a fused layer: the state's cache, computed if missing."""
