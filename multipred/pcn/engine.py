@@ -8,7 +8,10 @@ backend's kernels, built for one call (``fit``, ``infer``) and thrown away after
 Surface used outside this module (kept stable):
 
 - :class:`State` -- the causes of a batch: ``c[m][l]`` ``(B, n_l)`` per modality and layer
-  (input side first) and ``z`` ``(B, K)``; ``take(keep)``, ``copy()``.
+  (input side first) and ``z`` ``(B, K)``; ``take(keep)``, ``copy()``, ``put(rows, other)``.
+  It also caches the next prediction of the layers on the fused kernels (``pred``): change
+  causes through ``put`` or a new state, never by writing into ``c`` / ``z`` in place (a warm
+  start with new input is fine: the cached prediction depends on the causes alone).
 - :class:`Workspace` -- buffers of one step for a batch of ``B`` rows: predictions ``a``,
   errors ``e``, derivative-weighted errors ``dd``, per-row squared-error sums ``sse`` and
   back-projections ``back`` per module layer, and the same for latent -> top (``az``, ``ez``,
@@ -84,6 +87,7 @@ class Workspace:
     def __init__(self, net, B):
         dt = net._dtype
         self.B = B
+        self.dtype = dt
         self.a, self.e, self.dd, self.sse, self.back = {}, {}, {}, {}, {}
         for m, sizes in net.modalities.items():
             widths = [net.input_dims_[m]] + list(sizes[:-1])
@@ -104,8 +108,7 @@ class Workspace:
     def scratch(self, width):
         p = self.parts.get(width)
         if p is None:
-            p = self.parts[width] = np.empty((_fused_kernels.CHUNKS, self.B, width),
-                                             self.e[next(iter(self.e))][0].dtype)
+            p = self.parts[width] = np.empty((_fused_kernels.CHUNKS, self.B, width), self.dtype)
         return p
 
 
