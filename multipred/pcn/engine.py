@@ -8,7 +8,10 @@ backend's kernels, built for one call (``fit``, ``infer``) and thrown away after
 Surface used outside this module (kept stable):
 
 - :class:`State` -- the causes of a batch: ``c[m][l]`` ``(B, n_l)`` per modality and layer
-  (input side first) and ``z`` ``(B, K)``; ``take(keep)``, ``copy()``.
+  (input side first) and ``z`` ``(B, K)``; ``take(keep)``, ``copy()``, ``put(rows, other)``.
+  It also caches the next prediction of the layers on the fused kernels (``pred``): change
+  causes through ``put`` or a new state, never by writing into ``c`` / ``z`` in place (a warm
+  start with new input is fine: the cached prediction depends on the causes alone).
 - :class:`Workspace` -- buffers of one step for a batch of ``B`` rows: predictions ``a``,
   errors ``e``, derivative-weighted errors ``dd``, per-row squared-error sums ``sse`` and
   back-projections ``back`` per module layer, and the same for latent -> top (``az``, ``ez``,
@@ -35,7 +38,7 @@ import numpy as np
 
 from multipred._validation import check_positive_float
 from multipred.pcn import _fused_kernels, _kernels
-from multipred.pcn._ops import SMALL_BATCH, get_ops
+from multipred.pcn._ops import FUSED_BATCH, SMALL_BATCH, get_ops
 
 #: the authors' test-time criteria on per-sample MEAN squared errors: module layers input side
 #: first, then the latent -> top error of that modality
@@ -84,6 +87,7 @@ class Workspace:
     def __init__(self, net, B):
         dt = net._dtype
         self.B = B
+        self.dtype = dt
         self.a, self.e, self.dd, self.sse, self.back = {}, {}, {}, {}, {}
         for m, sizes in net.modalities.items():
             widths = [net.input_dims_[m]] + list(sizes[:-1])
@@ -104,8 +108,7 @@ class Workspace:
     def scratch(self, width):
         p = self.parts.get(width)
         if p is None:
-            p = self.parts[width] = np.empty((_fused_kernels.CHUNKS, self.B, width),
-                                             self.e[next(iter(self.e))][0].dtype)
+            p = self.parts[width] = np.empty((_fused_kernels.CHUNKS, self.B, width), self.dtype)
         return p
 
 
@@ -176,7 +179,10 @@ class Engine:
 
     # ------------------------------------------------------------------ buffers and causes
     def transposes(self, batch):
-        """Transposed weight copies the Numba small-batch forward product reads (else None)."""
+        """Transposed weight copies the Numba small-batch forward product reads (else None).
+
+        Module layers never get one with the Numba backend: at most ``FUSED_BATCH`` rows they
+        run on the fused kernels, above that their prediction goes through BLAS."""
         small = batch <= SMALL_BATCH
         if small not in self._transposed:
             ops = self.ops
@@ -193,7 +199,7 @@ class Engine:
 
     def fused(self, B, m, i):
         """Whether layer ``i`` of ``m`` runs on the fused kernels at batch ``B``."""
-        return self.ops.fused and self.ops.use_kernel(B, self.weights[m][i])
+        return self.ops.fused and B <= FUSED_BATCH and self.ops.use_kernel(B, self.weights[m][i])
 
     def prediction(self, st, m, i, ws):
         """``c[m][i] @ W[m][i]`` for a fused layer: the state's cache, computed if missing."""
