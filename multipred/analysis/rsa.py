@@ -17,7 +17,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
 
 from multipred._validation import check_positive_float, check_positive_int
 from multipred.analysis import _common
@@ -33,6 +32,8 @@ def spearman_p(rho, m: int) -> np.ndarray:
     df = m - 2
     with np.errstate(divide="ignore", invalid="ignore"):
         t = rho * np.sqrt(df / ((1.0 - rho) * (1.0 + rho)))
+    from scipy import stats
+
     return 2.0 * stats.t.sf(np.abs(t), df)
 
 
@@ -44,6 +45,8 @@ def rho_critical(m: int, alpha: float = 0.001) -> float:
     m = check_positive_int(m, "m", minimum=3)
     alpha = check_positive_float(alpha, "alpha")
     df = m - 2
+    from scipy import stats
+
     t = stats.t.isf(alpha / 2.0, df)
     return float(t / np.sqrt(df + t * t))
 

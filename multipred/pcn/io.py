@@ -1,10 +1,13 @@
 """Saving and loading MultiPredNet models (``.npz``, no pickle, JSON header, atomic write).
 
-Format ``"multipred.MultiPredNet"``, version 1. Arrays: ``W_<i>_<l>`` (weights of layer ``l`` of
-the ``i``-th modality), ``Wz_<i>`` (latent weights) and, if saved, the per-sample training causes
-``C_<i>_<l>`` and ``Z`` so that ``fit`` can continue exactly. The header holds the constructor
-configuration, the input widths, the modality order, the training history and the state of the
-random generator.
+Format ``"multipred.MultiPredNet"``, version 2. Arrays: ``W_<i>_<l>`` (weights of layer ``l`` of
+the ``i``-th modality), ``Wz_<i>`` (latent weights), if saved the per-sample training causes
+``C_<i>_<l>`` and ``Z`` so that ``fit`` can continue exactly, and, if fitted, the amortised map
+(``A_*`` arrays, see :func:`multipred.pcn.amortiser.amortiser_arrays`). The header holds the
+constructor configuration, the input widths, the modality order, the training history, the
+state of the random generator and ``"amortiser"`` (null or the map's description).
+
+Version 1 (no amortiser) is still read.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ import numpy as np
 from multipred._io import FileFormatError, load_npz, save_npz
 
 FORMAT = "multipred.MultiPredNet"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 
 def save_model(net, path, *, include_training_state=True):
@@ -32,10 +35,17 @@ def save_model(net, path, *, include_training_state=True):
             for l, c in enumerate(net._train.c[m]):
                 arrays[f"C_{i}_{l}"] = c
         arrays["Z"] = net._train.z
+    amort = None
+    if getattr(net, "amortiser_", None) is not None:
+        from multipred.pcn.amortiser import amortiser_arrays
+
+        amort, a_arrays = amortiser_arrays(net.amortiser_)
+        arrays.update(a_arrays)
     header = {"format": FORMAT, "format_version": FORMAT_VERSION,
               "config": net.get_params(), "modality_order": names,
               "input_dims": dict(net.input_dims_), "history": net.history_,
-              "rng_state": net._rng.bit_generator.state, "has_training_state": bool(train)}
+              "rng_state": net._rng.bit_generator.state, "has_training_state": bool(train),
+              "amortiser": amort}
     return save_npz(path, arrays, header)
 
 
@@ -77,11 +87,24 @@ def load_model(path):
         for i, m in enumerate(names):
             for l, s in enumerate(net.modalities[m]):
                 expected[f"C_{i}_{l}"] = (n_train, s)
+    amort = header.get("amortiser") if header.get("format_version", 1) >= 2 else None
+    a_keys = [k for k in arrays if k.startswith("A_")]
+    if amort is not None:
+        from multipred.pcn.amortiser import amortiser_from_arrays
+
+        net.amortiser_ = amortiser_from_arrays(amort, {k: arrays[k] for k in a_keys},
+                                               net.modalities, net.latent, dims,
+                                               where=str(path))
+        used = [f"A_{t}_{i}" for i in range(len(names)) for t in ("mu", "P")] + \
+            [f"A_{t}_{j}" for j in range(len(net.amortiser_.maps)) for t in ("y", "B")]
+        expected.update({k: arrays[k].shape for k in used})
     missing = [k for k in expected if k not in arrays]
     extra = [k for k in arrays if k not in expected]
     if missing or extra:
         raise FileFormatError(f"{path}: arrays missing {missing}, unexpected {extra}")
     for k, shape in expected.items():
+        if k in a_keys:
+            continue  # checked by amortiser_from_arrays
         a = arrays[k]
         if a.shape != shape:
             raise FileFormatError(f"{path}: array {k!r} has shape {a.shape}, expected {shape}")

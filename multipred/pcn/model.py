@@ -180,6 +180,7 @@ class MultiPredNet:
         self.history_ = []
         self.n_iter_ = None
         self._train = None  # per-sample training causes (a _State over the training set)
+        self.amortiser_ = None  # set by fit_amortiser
 
     # ------------------------------------------------------------------ configuration
     @property
@@ -246,6 +247,7 @@ class MultiPredNet:
         self.input_dims_ = dims
         self.history_ = []
         self._train = None
+        self.amortiser_ = None
         return self
 
     def _checked_weights(self):
@@ -728,6 +730,41 @@ class MultiPredNet:
         for m in self.modalities:
             total += sum(float(s.sum()) for s in ws.sse[m]) + float(ws.ssez[m].sum())
         return total
+
+    # ------------------------------------------------------------------ amortised guess
+    def fit_amortiser(self, data, subsets=None, n_components=64, max_iter=500, tol="reference",
+                      batch_size=256):
+        """Fit a linear bottom-up first guess of every layer's causes (``amortiser_``).
+
+        After training: for each subset of modalities (default: every non-empty subset) the
+        causes :meth:`infer` converges to on ``data`` under that drop-out condition are
+        regressed (ridge, penalty by generalised cross-validation) on the inputs' first
+        ``n_components`` principal components. :class:`multipred.online.OnlineLocaliser` starts
+        inference from this guess; it is saved with the model. Training the model further
+        makes it stale: fit it again. See :mod:`multipred.pcn.amortiser`.
+
+        Parameters
+        ----------
+        data : dict
+            Modality -> ``(n, d_m)`` preprocessed inputs with every modality (e.g. the
+            training set).
+        subsets : list of list of str, optional
+        n_components : int
+        max_iter, tol, batch_size
+            Inference settings of the target causes, as for :meth:`infer`.
+
+        Returns
+        -------
+        self
+        """
+        from multipred.pcn.amortiser import Amortiser
+
+        n_components = check_positive_int(n_components, "n_components")
+        self._checked_weights()
+        X = check_data(data, known=self.input_dims_, required=True, dtype=self._dtype)
+        self.amortiser_ = Amortiser.fit(self, X, subsets=subsets, n_components=n_components,
+                                        max_iter=max_iter, tol=tol, batch_size=batch_size)
+        return self
 
     # ------------------------------------------------------------------ files
     def save(self, path, include_training_state=True):
