@@ -54,7 +54,7 @@ def _rewrite(src, dst, edit):
 
 
 @pytest.mark.parametrize("edit, match", [
-    (lambda h, a: h.update(format_version=2), "format_version"),
+    (lambda h, a: h.update(format_version=99), "format_version"),
     (lambda h, a: h.update(format="multipred.Other"), "expected"),
     (lambda h, a: a.update(W_0_0=a["W_0_0"][:, :-1]), "shape"),
     (lambda h, a: a.update(W_0_1=a["W_0_1"].astype(np.float64)), "dtype"),

@@ -1,0 +1,109 @@
+"""Export a trained MultiPredNet as one light-weight file for :mod:`multipred.runtime`.
+
+The file is an ``.npz`` (no pickle, atomic write) of format ``"multipred.Runtime"``: the
+weights ``W_<i>_<l>`` and ``Wz_<i>`` in the storage dtype (float16 halves the file; the runtime
+computes in float32), the amortised map's ``A_*`` arrays in the same dtype, and a JSON header
+with the layer sizes, input widths, cause learning rates, ``cause_init``, the activation slope,
+the authors' stopping criteria resolved for this model, the preprocessing (the training set's
+tactile min-max scaler and the image shape) and where the model came from.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from multipred._io import save_npz
+from multipred.runtime import FORMAT, FORMAT_VERSION, STORAGE_DTYPES
+
+
+def export_model(net, path, *, preprocessor=None, dtype="float16", source=None) -> Path:
+    """Write ``net`` (and its preprocessing) to ``path`` for :func:`multipred.runtime.load`.
+
+    Parameters
+    ----------
+    net : MultiPredNet
+        A trained model; its amortised map (``net.amortiser_``) is included if fitted.
+    path : str or Path
+        Output file (``.npz`` appended if missing).
+    preprocessor : multipred.data.Preprocessor, optional
+        The fitted preprocessing of the model's training data (lets the runtime take raw
+        sensor values).
+    dtype : {"float16", "float32"}
+        Storage dtype of the weights and the amortised map.
+    source : str, optional
+        Recorded in the header (e.g. the model's path).
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    from multipred.pcn.amortiser import amortiser_arrays
+    from multipred.pcn.engine import criteria
+    from multipred.pcn.model import MultiPredNet
+
+    if not isinstance(net, MultiPredNet):
+        raise ValueError(f"net must be a MultiPredNet, got {type(net).__name__}")
+    if dtype not in STORAGE_DTYPES:
+        raise ValueError(f"dtype must be one of {STORAGE_DTYPES}, got {dtype!r}")
+    net._checked_weights()
+    dt = np.dtype(dtype)
+    names = list(net.modalities)
+    arrays = {}
+    for i, m in enumerate(names):
+        for l, W in enumerate(net.weights[m]):
+            arrays[f"W_{i}_{l}"] = _cast(W, dt, f"weights[{m!r}][{l}]")
+        arrays[f"Wz_{i}"] = _cast(net.latent_weights[m], dt, f"latent_weights[{m!r}]")
+    amort = None
+    if net.amortiser_ is not None:
+        amort, a_arrays = amortiser_arrays(net.amortiser_)
+        arrays.update({k: _cast(v, dt, f"amortiser array {k}") for k, v in a_arrays.items()})
+    pre = None
+    if preprocessor is not None:
+        preprocessor._check_fitted()
+        pre = {"tactile_min": [float(v) for v in preprocessor.tactile_min_],
+               "tactile_max": [float(v) for v in preprocessor.tactile_max_],
+               "image_shape": list(preprocessor.image_shape_), "eye": preprocessor.eye}
+    crit = criteria(net, "reference")
+    header = {"format": FORMAT, "format_version": FORMAT_VERSION, "dtype": dt.name,
+              "modality_order": names,
+              "modalities": {m: list(s) for m, s in net.modalities.items()},
+              "latent": net.latent, "input_dims": dict(net.input_dims_),
+              "cause_lr": dict(net._cause_lr), "cause_init": net.cause_init,
+              "slope": float(net._slope), "criteria": {m: [float(v) for v in crit[m]]
+                                                       for m in names},
+              "preprocessing": pre, "amortiser": amort,
+              "source": None if source is None else str(source),
+              "model_dtype": net.dtype}
+    return save_npz(path, arrays, header)
+
+
+def _cast(a, dt, name):
+    a = np.asarray(a)
+    if dt == np.float16:
+        big = np.abs(a).max() if a.size else 0.0
+        if big >= np.finfo(np.float16).max:
+            raise ValueError(f"{name} holds values up to {big:g}, beyond float16's range; "
+                             "export with dtype='float32'")
+    return a.astype(dt)
+
+
+def load_for_export(model):
+    """``(net, preprocessor or None)`` from a trained-model folder or a model ``.npz`` file."""
+    from multipred.data import Preprocessor
+    from multipred.pcn.model import MultiPredNet
+
+    model = Path(model)
+    if model.is_dir():
+        path = model / "model.npz"
+        if not path.exists():
+            raise FileNotFoundError(f"{model}: no model.npz in this folder (a MultiPredNet "
+                                    "folder from 'multipred train' holds one)")
+        pre_path = model / "preprocessor.json"
+        pre = Preprocessor.from_dict(json.loads(pre_path.read_text())) \
+            if pre_path.exists() else None
+        return MultiPredNet.load(path), pre
+    return MultiPredNet.load(model), None
