@@ -1,0 +1,53 @@
+"""``multipred export``: write a trained MultiPredNet as one runtime file (NumPy-only loading)."""
+
+from __future__ import annotations
+
+HELP = "export a trained MultiPredNet for the NumPy-only runtime (one .npz)"
+DESCRIPTION = (
+    "Write MODEL (a folder from 'multipred train', or a MultiPredNet .npz) as one .npz for "
+    "multipred.runtime: the weights, the preprocessing (if MODEL is a folder) and the amortised "
+    "first guess (if the model has one, or with --amortise DATA). No pickle.")
+
+
+def add_arguments(p):
+    p.add_argument("model", metavar="MODEL", help="trained-model folder or MultiPredNet .npz")
+    p.add_argument("--out", required=True, help="file to write (.npz)")
+    p.add_argument("--dtype", choices=["float16", "float32"], default="float16",
+                   help="storage dtype of the weights (the runtime computes in float32)")
+    p.add_argument("--amortise", metavar="DATA", default=None,
+                   help="first fit the amortised guess on the training set of this data folder")
+    p.add_argument("--amortise-samples", type=int, default=None,
+                   help="fit it on this many evenly spaced training samples (default: all)")
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from multipred.export import export_model, load_for_export
+
+    net, pre = load_for_export(args.model)
+    if args.amortise is not None:
+        from multipred.data import Preprocessor, load_suite
+
+        sets = load_suite(args.amortise)
+        if "train" not in sets:
+            raise ValueError(f"--amortise {args.amortise}: no train.npz in this folder")
+        if pre is None:
+            pre = Preprocessor().fit(sets["train"])
+        X = {m: v for m, v in pre.transform(sets["train"]).items() if m in net.modalities}
+        n = len(next(iter(X.values())))
+        if args.amortise_samples is not None:
+            if args.amortise_samples < 2:
+                raise ValueError(f"--amortise-samples must be >= 2, got {args.amortise_samples}")
+            idx = np.unique(np.linspace(0, n - 1, min(n, args.amortise_samples)).astype(int))
+            X = {m: v[idx] for m, v in X.items()}
+        net.fit_amortiser(X)
+    if pre is None:
+        print("note: no preprocessing in the file (MODEL is not a trained-model folder); the "
+              "runtime then takes preprocessed input only")
+    if net.amortiser_ is None:
+        print("note: no amortised guess in the file; load it with amortised=False "
+              "(or export with --amortise DATA)")
+    out = export_model(net, args.out, preprocessor=pre, dtype=args.dtype, source=args.model)
+    print(f"exported {args.model} -> {out} ({out.stat().st_size / 1e6:.1f} MB, {args.dtype})")
+    return 0

@@ -1,0 +1,86 @@
+"""``multipred localise``: replay a recorded or simulated sequence through the runtime."""
+
+from __future__ import annotations
+
+HELP = "replay a data folder through the NumPy-only runtime, sample by sample"
+DESCRIPTION = (
+    "Load an exported model (multipred export) with multipred.runtime and feed it the samples of "
+    "DATA (its test sets in order, or --sets) one at a time, raw, as a robot would. Prints the "
+    "re-localisation events of the view-cell memory (with --threshold) and latency percentiles.")
+
+
+def add_arguments(p):
+    p.add_argument("--model", required=True, help="exported model file (.npz)")
+    p.add_argument("--data", required=True, help="data folder (<set>.npz files) or one .npz")
+    p.add_argument("--sets", default=None,
+                   help="comma-separated set names in order (default: every set but 'train')")
+    p.add_argument("--threshold", type=float, default=None,
+                   help="view-cell novelty threshold (1 - Pearson); without it, no memory")
+    p.add_argument("--max-iter", type=int, default=500, help="most inference updates per sample")
+    p.add_argument("--tol", default="reference",
+                   help="'reference' (the authors' criteria) or one number for every layer")
+    p.add_argument("--no-warm-start", action="store_true", help="start every sample afresh")
+    p.add_argument("--no-amortised", action="store_true", help="do not use the amortised guess")
+    p.add_argument("--drop", choices=["visual", "tactile"], default=None,
+                   help="leave this modality out (sensor drop-out)")
+    p.add_argument("--events", type=int, default=20, help="re-localisation events to list")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from multipred._progress import progress
+    from multipred.experiments.single import _read_sets
+    from multipred.runtime import load
+
+    tol = args.tol if args.tol == "reference" else float(args.tol)
+    loc = load(args.model, threshold=args.threshold, warm_start=not args.no_warm_start,
+               amortised=not args.no_amortised, max_iter=args.max_iter, tol=tol)
+    sets = _read_sets(args.data)
+    if args.sets is None:
+        names = [s for s in sets if s != "train"] or list(sets)
+    else:
+        names = [s.strip() for s in args.sets.split(",") if s.strip()]
+    missing = [s for s in names if s not in sets]
+    if missing:
+        raise ValueError(f"--sets names {missing}, not in {args.data} (has {sorted(sets)})")
+    owner, lat, iters = [], [], []
+    total = sum(len(sets[s]) for s in names)
+    bar = progress(total=total, enable=not args.no_progress, desc="localise", unit="sample")
+    for s in names:
+        ds = sets[s]
+        for i in range(len(ds)):
+            sample = {"visual": ds.visual[i], "tactile": ds.tactile[i]}
+            if args.drop:
+                sample.pop(args.drop)
+            r = loc.step(sample, pose=ds.poses[i], raw=True)
+            owner.append((s, i))
+            lat.append(r.latency)
+            iters.append(r.n_iter)
+            bar.update(1)
+    bar.close()
+    lat_ms = 1e3 * np.asarray(lat)
+    p50, p95, p99 = np.percentile(lat_ms, [50, 95, 99])
+    print(f"{total} samples from {', '.join(names)}: latency median {p50:.1f} ms, p95 {p95:.1f} "
+          f"ms, p99 {p99:.1f} ms, max {lat_ms.max():.1f} ms; updates per sample median "
+          f"{np.median(iters):.0f}, max {max(iters)}")
+    if loc.memory is None:
+        print("view-cell memory off (give --threshold)")
+        return 0
+    res = loc.result()
+    idx = res.relocalisations
+    print(f"view cells: {res.n_cells}; re-localisations: {idx.size}")
+    for t in idx[:args.events]:
+        src = owner[res.cell_samples[res.matched_cell[t]]]
+        print(f"  {owner[t][0]}[{owner[t][1]}] -> cell {res.matched_cell[t]} (made by "
+              f"{src[0]}[{src[1]}]), distance {res.distance[t]:.3f}")
+    if idx.size > args.events:
+        print(f"  ... {idx.size - args.events} more")
+    starts = np.cumsum([0] + [len(sets[s]) for s in names])[:-1]
+    if len(names) > 1:
+        C = res.cross_set_relocalisations(starts)
+        pairs = [f"{names[a]}->{names[b]}: {C[a, b]}" for a in range(len(names))
+                 for b in range(len(names)) if a != b and C[a, b]]
+        print("across sets: " + (", ".join(pairs) if pairs else "none"))
+    return 0

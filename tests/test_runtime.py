@@ -1,0 +1,246 @@
+"""The NumPy-only runtime: its steps against a float64 oracle, its file checks, its imports.
+
+Everything here needs NumPy and pytest alone (``tox -e runtime``): the files are written by
+hand in the export layout, not by the package's exporter.
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from multipred._io import FileFormatError, save_npz
+from multipred.runtime import FORMAT, FORMAT_VERSION, load, read_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+SIZES = {"visual": [7, 4], "tactile": [5, 3]}
+DIMS = {"visual": 12, "tactile": 72}
+K = 3
+LR = {"visual": 4e-3, "tactile": 4e-3, "latent": 4e-3}
+
+
+def _write(path, dtype="float32", pre=True, edit=None):
+    rng = np.random.default_rng(0)
+    arrays = {}
+    for i, m in enumerate(SIZES):
+        below = [DIMS[m]] + SIZES[m][:-1]
+        for l, (n, nb) in enumerate(zip(SIZES[m], below)):
+            arrays[f"W_{i}_{l}"] = rng.uniform(-0.5, 0.5, (n, nb)).astype(dtype)
+        arrays[f"Wz_{i}"] = rng.uniform(-0.5, 0.5, (K, SIZES[m][-1])).astype(dtype)
+    header = {"format": FORMAT, "format_version": FORMAT_VERSION, "dtype": dtype,
+              "modality_order": list(SIZES), "modalities": SIZES, "latent": K,
+              "input_dims": DIMS, "cause_lr": LR, "cause_init": 0.1, "slope": 0.2,
+              "criteria": {"visual": [1e-3] * 3, "tactile": [1e-4, 2e-3, 3e-3]},
+              "preprocessing": None, "amortiser": None}
+    if pre:
+        header["preprocessing"] = {"tactile_min": [-1.0] * 72, "tactile_max": [3.0] * 71 + [-1.0],
+                                   "image_shape": [2, 2, 3]}
+    if edit is not None:
+        edit(header, arrays)
+    return save_npz(path, arrays, header)
+
+
+@pytest.fixture
+def model_file(tmp_path):
+    return _write(tmp_path / "m.npz")
+
+
+def _sample(seed=1):
+    rng = np.random.default_rng(seed)
+    return {"visual": rng.random(12).astype(np.float32),
+            "tactile": rng.random(72).astype(np.float32)}
+
+
+def _oracle(spec, x, present, steps, start=None):
+    """The equations of docs/pcn.md in float64, one sample, ``steps`` synchronous updates."""
+    W = {m: [w.astype(np.float64) for w in ws] for m, ws in spec["weights"].items()}
+    Wz = {m: w.astype(np.float64) for m, w in spec["latent_weights"].items()}
+
+    def f(a):
+        return np.where(a > 0, a, 0.2 * a)
+
+    def df(a):
+        return np.where(a > 0, 1.0, 0.2)
+
+    if start is None:
+        c = {m: [np.full(s, 0.1) for s in sizes] for m, sizes in SIZES.items()}
+        z = np.full(K, 0.1)
+    else:
+        c = {m: [np.asarray(a, np.float64)[0] for a in start["causes"][m]] for m in SIZES}
+        z = np.asarray(start["latent"], np.float64)[0]
+    for _ in range(steps):
+        gc = {m: [] for m in SIZES}
+        gz = np.zeros(K)
+        for m, sizes in SIZES.items():
+            xm = x[m] if m in present else np.zeros(DIMS[m])
+            for i in range(len(sizes)):
+                t = xm if i == 0 else c[m][i - 1]
+                a = c[m][i] @ W[m][i]
+                bottom = -2 * ((t - f(a)) * df(a)) @ W[m][i].T
+                p_above = f(c[m][i + 1] @ W[m][i + 1]) if i + 1 < len(sizes) else f(z @ Wz[m])
+                gc[m].append(bottom + 2 * (c[m][i] - p_above))
+            if m in present:
+                a = z @ Wz[m]
+                gz += -2 * ((c[m][-1] - f(a)) * df(a)) @ Wz[m].T
+        c = {m: [c[m][i] - LR[m] * gc[m][i] for i in range(len(SIZES[m]))] for m in SIZES}
+        z = z - LR["latent"] * gz
+    return z
+
+
+@pytest.mark.parametrize("present", [("visual", "tactile"), ("visual",), ("tactile",)])
+def test_steps_match_a_float64_oracle(model_file, present):
+    loc = load(model_file, warm_start=False, amortised=False, max_iter=25, tol=0)
+    x = _sample()
+    r = loc.step({m: x[m] for m in present})
+    assert r.n_iter == 25 and r.start == "cause_init" and not r.converged
+    np.testing.assert_allclose(r.z, _oracle(loc._spec, x, present, 25), rtol=1e-5, atol=1e-6)
+
+
+def test_warm_start_continues_from_the_previous_causes(model_file):
+    loc = load(model_file, warm_start=True, amortised=False, max_iter=10, tol=0)
+    x1, x2 = _sample(1), _sample(2)
+    loc.step(x1)
+    prev = {"latent": loc._prev["latent"].copy(),
+            "causes": {m: [a.copy() for a in cs] for m, cs in loc._prev["causes"].items()}}
+    r = loc.step(x2)
+    assert r.start == "warm"
+    np.testing.assert_allclose(r.z, _oracle(loc._spec, x2, SIZES, 10, prev), rtol=1e-5,
+                               atol=1e-6)
+    loc.reset()
+    assert loc.step(x2).start == "cause_init"
+
+
+def test_stopping_rule_and_view_cells(model_file):
+    loc = load(model_file, warm_start=False, amortised=False, max_iter=40, tol=1e9,
+               threshold=0.05)
+    r0 = loc.step(_sample(1), pose=[1.0, 2.0, 0.5])
+    assert r0.n_iter == 1 and r0.converged  # every error below 1e9: stops after one update
+    assert r0.cell == 0 and not r0.is_relocalisation and r0.distance == np.inf
+    r1 = loc.step(_sample(1))
+    assert r1.is_relocalisation and r1.cell == 0 and r1.distance < 1e-9
+    res = loc.result()
+    assert res.n_cells == 1 and res.relocalisations.tolist() == [1]
+    np.testing.assert_array_equal(res.cell_poses[0], [1.0, 2.0, 0.5])
+    loc.reset()
+    assert loc.memory.n_cells == 0
+
+
+def test_raw_input_is_preprocessed_like_the_training_data(model_file):
+    loc = load(model_file, amortised=False)
+    img = np.arange(12, dtype=np.uint8).reshape(2, 2, 3) * 20
+    tac = np.linspace(-1, 3, 72)
+    out = loc.preprocess({"visual": img, "tactile": tac})
+    np.testing.assert_allclose(out["visual"], img.reshape(-1) / 255.0, rtol=1e-6)
+    expect = (tac + 1) / 4.0
+    expect[-1] = tac[-1] + 1  # a constant training feature: span 0, divided by 1
+    np.testing.assert_allclose(out["tactile"], expect, rtol=1e-6)
+    assert out["visual"].dtype == np.float32 and out["tactile"].dtype == np.float32
+
+
+def test_float16_files_are_computed_in_float32(tmp_path):
+    path = _write(tmp_path / "h.npz", dtype="float16")
+    spec = read_spec(path)
+    assert spec["weights"]["visual"][0].dtype == np.float32
+    with np.load(path) as z:
+        np.testing.assert_array_equal(spec["weights"]["visual"][0], z["W_0_0"].astype(np.float32))
+    r = load(path, warm_start=False, amortised=False, max_iter=5).step(_sample())
+    assert r.z.dtype == np.float32 and np.all(np.isfinite(r.z))
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"amortised": True}, "fit_amortiser"),
+    ({"amortised": False, "max_iter": -1}, "max_iter"),
+    ({"amortised": False, "warm_start": False, "max_iter": 0}, "max_iter=0"),
+    ({"amortised": False, "tol": "loose"}, "tol"),
+    ({"amortised": False, "tol": {"visual": [1, 2, 3]}}, "missing"),
+    ({"amortised": False, "threshold": -1.0}, "threshold"),
+])
+def test_bad_settings_refused(model_file, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        load(model_file, **kwargs)
+
+
+@pytest.mark.parametrize("sample, match", [
+    ({}, "non-empty"),
+    ({"smell": np.zeros(3)}, "unknown modality"),
+    ({"visual": np.zeros(11)}, "ONE sample of 12"),
+    ({"visual": np.zeros((2, 12))}, "ONE sample"),
+    ({"visual": np.full(12, np.nan)}, "NaN"),
+    ({"visual": np.array(["a"] * 12)}, "numbers"),
+])
+def test_bad_samples_refused(model_file, sample, match):
+    loc = load(model_file, amortised=False)
+    with pytest.raises(ValueError, match=match):
+        loc.step(sample)
+
+
+def test_raw_without_preprocessing_refused(tmp_path):
+    loc = load(_write(tmp_path / "np.npz", pre=False), amortised=False)
+    with pytest.raises(ValueError, match="preprocessing"):
+        loc.step(_sample(), raw=True)
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda h, a: h.update(format_version=99), "format_version"),
+    (lambda h, a: h.update(format="multipred.MultiPredNet"), "expected 'multipred.Runtime'"),
+    (lambda h, a: h.update(dtype="int8"), "storage dtype"),
+    (lambda h, a: h.pop("criteria"), "header"),
+    (lambda h, a: h["criteria"].update(visual=[1e-3]), r"criteria\['visual'\]"),
+    (lambda h, a: a.pop("W_1_0"), "'W_1_0' is missing"),
+    (lambda h, a: a.update(W_0_1=a["W_0_1"][:, :-1]), "shape"),
+    (lambda h, a: a.update(Wz_0=a["Wz_0"].astype(np.float64)), "dtype"),
+    (lambda h, a: a.update(Wz_1=np.full_like(a["Wz_1"], np.inf)), "NaN or infinite"),
+    (lambda h, a: h["preprocessing"].update(tactile_min=[5.0] * 72), "max >= min"),
+    (lambda h, a: h.update(amortiser={"subsets": ["visual"]}), "'A_mu_0' is missing"),
+])
+def test_damaged_files_refused(tmp_path, edit, match):
+    path = _write(tmp_path / "bad.npz", edit=edit)
+    with pytest.raises(FileFormatError, match=match):
+        load(path, amortised=False)
+
+
+def test_truncated_missing_and_foreign_files(tmp_path, model_file):
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(model_file.read_bytes()[:200])
+    with pytest.raises(FileFormatError, match="truncated or corrupt"):
+        load(cut)
+    with pytest.raises(FileNotFoundError):
+        load(tmp_path / "none.npz")
+    plain = tmp_path / "plain.npz"
+    np.savez(plain, a=np.zeros(2))
+    with pytest.raises(FileFormatError, match="not a multipred file"):
+        load(plain)
+
+
+BLOCKER = """
+import sys
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in ('numba', 'scipy', 'tqdm', 'torch'):
+            raise ImportError('blocked: ' + name)
+sys.meta_path.insert(0, Block())
+import numpy as np
+from multipred.runtime import load
+loc = load(sys.argv[1], threshold=0.3, amortised=False, max_iter=5)
+r = loc.step({'visual': np.full(12, 0.5, np.float32)})
+heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('numba', 'scipy', 'tqdm', 'torch'))
+print(r.n_iter, heavy)
+"""
+
+
+def test_runtime_imports_numpy_alone(model_file):
+    p = subprocess.run([sys.executable, "-c", BLOCKER, str(model_file)], capture_output=True,
+                       text=True, timeout=120, cwd=ROOT,
+                       env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split()[0] == "5" and p.stdout.strip().endswith("[]")
+
+
+def test_header_is_plain_json(model_file):
+    with np.load(model_file, allow_pickle=False) as z:
+        header = json.loads(str(z["__header__"][()]))
+    assert header["format"] == FORMAT and header["dtype"] == "float32"
