@@ -56,14 +56,14 @@ if ARGS is not None:  # one core for everything timed, before NumPy loads BLAS
     os.environ.setdefault("NUMBA_NUM_THREADS", str(max(1, ARGS.ref_threads)))
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 CLOSURES = (("test3", "test2"), ("test6", "test5"), ("test5", "test1"))
 
 
 def load_inputs(model_dir, data, limit):
-    from multipred.export import load_for_export
     from multipred.experiments.single import _read_sets
+    from multipred.export import load_for_export
 
     net, pre = load_for_export(model_dir)
     if pre is None:
@@ -84,8 +84,13 @@ def load_inputs(model_dir, data, limit):
 
 def scores(Z, P, names, threshold=None):
     """RSA (pooled per-set, all-sets), per-sample rhos, view-cell closures."""
-    from multipred.analysis import (ViewCellMemory, place_recognition_roc, pose_rdm,
-                                    representation_rdm, rsa)
+    from multipred.analysis import (
+        ViewCellMemory,
+        place_recognition_roc,
+        pose_rdm,
+        representation_rdm,
+        rsa,
+    )
 
     rhos, start = [], 0
     cuts = {}

@@ -28,9 +28,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from multipred.pcn._ops import numba_threads
 from multipred.pcn.engine import Engine, criteria
 from multipred.pcn.model import MultiPredNet
-from multipred.pcn._ops import numba_threads
 from multipred.runtime import LocaliserBase, StepResult
 
 __all__ = ["OnlineLocaliser", "StepResult"]

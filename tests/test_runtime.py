@@ -233,7 +233,8 @@ print(r.n_iter, heavy)
 
 
 def test_runtime_imports_numpy_alone(model_file):
-    p = subprocess.run([sys.executable, "-c", BLOCKER, str(model_file)], capture_output=True,
+    p = subprocess.run([sys.executable, "-c", BLOCKER, str(model_file)], check=False,
+                       capture_output=True,
                        text=True, timeout=120, cwd=ROOT,
                        env=dict(os.environ, PYTHONPATH=str(ROOT)))
     assert p.returncode == 0, p.stderr

@@ -12,11 +12,11 @@ import pytest
 pytest.importorskip("numba")
 pytest.importorskip("scipy")
 
-from multipred import MultiPredNet  # noqa: E402
-from multipred.data import Dataset, Preprocessor  # noqa: E402
-from multipred.export import export_model  # noqa: E402
-from multipred.online import OnlineLocaliser, replay  # noqa: E402
-from multipred.runtime import load  # noqa: E402
+from multipred import MultiPredNet
+from multipred.data import Dataset, Preprocessor
+from multipred.export import export_model
+from multipred.online import OnlineLocaliser
+from multipred.runtime import load
 
 SHAPE = (3, 4, 3)  # tiny images: 36 visual inputs
 
@@ -110,7 +110,8 @@ def test_export_refuses_bad_arguments(tmp_path, model):
 
 
 def _cli(*args):
-    p = subprocess.run([sys.executable, "-m", "multipred.cli", *args], capture_output=True,
+    p = subprocess.run([sys.executable, "-m", "multipred.cli", *args], check=False,
+                       capture_output=True,
                        text=True, timeout=300)
     return p.returncode, p.stdout, p.stderr
 
