@@ -16,7 +16,7 @@ sets in order (2400 samples at full scale), one sample at a time, through
 Usage::
 
     python benchmarks/bench_online.py --model MODEL_DIR --data SIM_DIR [--cache DIR]
-        [--iters 5,20] [--amortise-samples 400] [--limit N] [--out results.json]
+        [--iters 5] [--extra-iters 15] [--amortise-samples 400] [--limit N] [--out results.json]
 
 ``MODEL_DIR`` is a folder from ``multipred train`` (model.npz, preprocessor.json). Thread
 counts are fixed to one before NumPy is imported (one core); ``--ref-threads`` sets the threads
@@ -38,7 +38,9 @@ def parse(argv=None):
     p.add_argument("--model", required=True, help="trained-model folder (multipred train)")
     p.add_argument("--data", required=True, help="sim suite folder (multipred simulate)")
     p.add_argument("--cache", default=None, help="folder to keep the reference and amortiser in")
-    p.add_argument("--iters", default="5,20", help="max_iter budgets of the online runs")
+    p.add_argument("--iters", default="5", help="max_iter budgets of every option")
+    p.add_argument("--extra-iters", default="15",
+                   help="further max_iter budgets, for all options together only ('' for none)")
     p.add_argument("--amortise-samples", type=int, default=400,
                    help="evenly spaced training samples the amortiser is fitted on")
     p.add_argument("--limit", type=int, default=None, help="first N samples of each test set")
@@ -172,7 +174,7 @@ def stream(loc, X, P, names):
     return np.asarray(Z), 1e3 * np.asarray(lat), np.asarray(its), starts
 
 
-def row(label, ref, Z, lat, its, P, names, conv=None):
+def row(label, ref, Z, lat, its, P, names, starts=None):
     sc = scores(Z, P, names, ref["threshold"])
     r = {"config": label, "median_ms": float(np.median(lat)), "p95_ms": float(np.percentile(lat, 95)),
          "median_iter": float(np.median(its)), "pooled_rho": sc["pooled_rho"],
@@ -180,11 +182,16 @@ def row(label, ref, Z, lat, its, P, names, conv=None):
          "d_pooled": sc["pooled_rho"] - ref["pooled_rho"],
          "d_all_sets": sc["all_sets_rho"] - ref["all_sets_rho"],
          "rho_corr": float(np.corrcoef(sc["rho"], ref["rho"])[0, 1]),
-         "closures": sc["closures"], "n_cells": sc["n_cells"], "n_reloc": sc["n_reloc"]}
+         "closures": sc["closures"], "n_cells": sc["n_cells"], "n_reloc": sc["n_reloc"],
+         "load_average": os.getloadavg()[0]}
+    if starts is not None:
+        r["starts"] = {k: starts.count(k) for k in sorted(set(starts))}
     print(f"{label:34s} {r['median_ms']:7.1f} {r['p95_ms']:7.1f} {r['median_iter']:5.0f} "
           f"{r['pooled_rho']:7.3f} {r['d_pooled']:+7.3f} {r['all_sets_rho']:7.3f} "
           f"{r['d_all_sets']:+7.3f} {r['rho_corr']:6.3f}  "
-          + " ".join(f"{k}:{v}" for k, v in r["closures"].items()), flush=True)
+          + " ".join(f"{k}:{v}" for k, v in r["closures"].items())
+          + f"  load {r['load_average']:.1f}" + (f"  starts {r['starts']}" if starts else ""),
+          flush=True)
     return r
 
 
@@ -237,8 +244,13 @@ def main(args):
         for label, warm, am in (("cold start", False, False), ("warm start", True, False),
                                 ("amortised", False, True), ("warm + amortised", True, True)):
             loc = OnlineLocaliser(net, warm_start=warm, amortised=am, max_iter=k)
-            Z, lat, its, _ = stream(loc, X, P, names)
-            rows.append(row(f"{label}, max_iter={k}", ref, Z, lat, its, P, names))
+            Z, lat, its, st = stream(loc, X, P, names)
+            rows.append(row(f"{label}, max_iter={k}", ref, Z, lat, its, P, names,
+                            st if warm and am else None))
+    for k in [int(v) for v in args.extra_iters.split(",") if v.strip()]:
+        loc = OnlineLocaliser(net, warm_start=True, amortised=True, max_iter=k)
+        Z, lat, its, st = stream(loc, X, P, names)
+        rows.append(row(f"warm + amortised, max_iter={k}", ref, Z, lat, its, P, names, st))
     loc = OnlineLocaliser(net, warm_start=False, amortised=True, max_iter=0)
     Z, lat, its, _ = stream(loc, X, P, names)
     rows.append(row("amortised guess alone (0 updates)", ref, Z, lat, its, P, names))
