@@ -47,6 +47,10 @@ def parse(argv=None):
     p.add_argument("--ref-threads", type=int, default=2, help="threads of the untimed parts")
     p.add_argument("--cold-samples", type=int, default=10,
                    help="samples timed for the 500-iteration streaming reference")
+    p.add_argument("--runtime-dtypes", default="float16",
+                   help="storage dtypes of the exported files streamed through the runtime")
+    p.add_argument("--only", choices=["reference", "amortiser"], default=None,
+                   help="only compute (and cache) this part; two such runs can go in parallel")
     p.add_argument("--out", default=None, help="write every figure to this JSON file")
     return p.parse_args(argv)
 
@@ -208,7 +212,14 @@ def main(args):
     print(f"model {args.model}; {n} samples ({', '.join(names)}); one core for every timed "
           f"step (OPENBLAS_NUM_THREADS=1, n_threads=1)", flush=True)
     net.n_threads = args.ref_threads
+    if args.only == "amortiser":
+        sec = amortiser(net, sets, pre, args.amortise_samples, args.cache)
+        print(f"amortiser fitted in {sec:.0f} s")
+        return 0
     Zr, it_r, conv_r, sec_r = reference(net, X, names, args.cache)
+    if args.only == "reference":
+        print(f"reference computed in {sec_r:.0f} s")
+        return 0
     ref = scores(Zr, P, names)
     print(f"reference (batched, 500 iterations max, tol='reference', {args.ref_threads} threads,"
           f" {sec_r:.0f} s): iterations median {np.median(it_r):.0f}, {conv_r.mean():.1%} met "
@@ -256,7 +267,7 @@ def main(args):
     rows.append(row("amortised guess alone (0 updates)", ref, Z, lat, its, P, names))
     tmp = args.cache or "."
     k = int(args.iters.split(",")[0])
-    for dt in ("float32", "float16"):
+    for dt in [v.strip() for v in args.runtime_dtypes.split(",") if v.strip()]:
         path = export_model(net, os.path.join(tmp, f"export-{dt}.npz"), preprocessor=pre,
                             dtype=dt)
         size = os.path.getsize(path) / 1e6
