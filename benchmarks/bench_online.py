@@ -58,7 +58,8 @@ def parse(argv=None):
 ARGS = parse() if __name__ == "__main__" else None
 if ARGS is not None:  # one core for everything timed, before NumPy loads BLAS
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = "1"
+        # an --only run times nothing: its BLAS may use --ref-threads
+        os.environ[var] = str(ARGS.ref_threads) if ARGS.only else "1"
     os.environ.setdefault("NUMBA_NUM_THREADS", str(max(1, ARGS.ref_threads)))
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
