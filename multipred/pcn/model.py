@@ -313,11 +313,12 @@ class MultiPredNet:
             snapshot = self._snapshot()
             order = self._rng.permutation(n) if shuffle else np.arange(n)
             sums = {m: np.zeros(len(s) + 1) for m, s in self.modalities.items()}
+            st_next = None
             with np.errstate(over="ignore", invalid="ignore"):
                 for b0 in range(0, n, B):
                     idx = order[b0:b0 + B]
                     ws = engine.workspace(idx.shape[0])
-                    st = self._train.take(idx)
+                    st = self._train.take(idx) if st_next is None else st_next
                     x = {m: X[m][idx] for m in self.modalities}
                     engine.train_minibatch(st, x, ws, inference_steps)
                     self._check_finite(ws, snapshot)
@@ -325,8 +326,12 @@ class MultiPredNet:
                         for i, sse in enumerate(ws.sse[m]):
                             sums[m][i] += sse.sum()
                         sums[m][-1] += ws.ssez[m].sum()
-                    engine.weight_update(st, ws)
                     self._train.put(idx, st)
+                    # the next minibatch's causes, so that the weight update can also compute
+                    # their first predictions while the weights are in cache
+                    nxt = order[b0 + B:b0 + 2 * B]
+                    st_next = self._train.take(nxt) if nxt.shape[0] else None
+                    engine.weight_update(st, ws, st_next)
             self._check_weights_finite(snapshot)
             self._record_epoch(sums, n)
             if hasattr(bar, "set_postfix"):
@@ -443,6 +448,54 @@ class MultiPredNet:
                              f"(now {self._cause_lr})")
         self.n_iter_ = n_iter
         return {"latent": out.z, "causes": out.c, "n_iter": n_iter, "converged": conv}
+
+    def infer_many(self, datasets, max_iter=500, tol="reference", batch_size=256):
+        """:meth:`infer` of several data dicts (e.g. every test set under every drop-out
+        condition) in one run of the engine.
+
+        The rows of all dicts form one queue; up to ``batch_size`` of them are in flight, each
+        with its own drop-out mask, and a row that stops hands its place to the next one, so
+        large matrix products stay efficient until the queue runs dry. Every row follows the
+        same trajectory as in a separate :meth:`infer` call (rows never interact); only the
+        floating-point rounding of the batched matrix products can differ.
+
+        Parameters
+        ----------
+        datasets : list of dict
+            Each a modality dict as for :meth:`transform` (any non-empty subset of the
+            modalities; sample counts may differ between dicts).
+        max_iter, tol, batch_size
+            As for :meth:`transform`.
+
+        Returns
+        -------
+        list of dict
+            One :meth:`infer` result per entry of ``datasets``, in order.
+        """
+        max_iter = check_positive_int(max_iter, "max_iter")
+        batch_size = check_positive_int(batch_size, "batch_size")
+        if isinstance(datasets, Mapping) or not hasattr(datasets, "__len__") or not datasets:
+            raise ValueError("datasets must be a non-empty list of modality dicts")
+        crit = criteria(self, tol)
+        prepared = [self._prepare(d, name=f"datasets[{i}]") for i, d in enumerate(datasets)]
+        X = {m: np.concatenate([p[0][m] for p in prepared]) for m in self.modalities}
+        present = {m: np.concatenate([np.full(p[2], m in p[1]) for p in prepared])
+                   for m in self.modalities}
+        engine = Engine(self)
+        with numba_threads(self.n_threads):
+            out, n_iter, conv = engine.infer(X, present, max_iter, crit, batch_size)
+        if not np.all(np.isfinite(out.z)):
+            raise ValueError("inference diverged (non-finite causes); lower cause_lr "
+                             f"(now {self._cause_lr})")
+        results, r0 = [], 0
+        for p in prepared:
+            sl = slice(r0, r0 + p[2])
+            r0 += p[2]
+            results.append({"latent": out.z[sl], "causes": {m: [c[sl] for c in cs]
+                                                            for m, cs in out.c.items()},
+                            "n_iter": n_iter[sl], "converged": conv[sl]})
+        self.n_iter_ = n_iter
+        return results
 
     def transform(self, data, max_iter=500, tol="reference", batch_size=256,
                   return_info=False, init=None):
