@@ -126,8 +126,9 @@ def scores(Z, P, names, threshold=None):
             "n_cells": int(res.n_cells), "n_reloc": int(res.is_relocalisation.sum())}
 
 
-def reference(net, X, names, cache):
-    path = None if cache is None else os.path.join(cache, "reference.npz")
+def reference(net, X, names, cache, limit=None):
+    tag = "all" if limit is None else f"first{limit}"
+    path = None if cache is None else os.path.join(cache, f"reference-{tag}.npz")
     if path and os.path.exists(path):
         with np.load(path) as z:
             return z["Z"], z["n_iter"], z["converged"], float(z["seconds"])
@@ -217,7 +218,7 @@ def main(args):
         sec = amortiser(net, sets, pre, args.amortise_samples, args.cache)
         print(f"amortiser fitted in {sec:.0f} s")
         return 0
-    Zr, it_r, conv_r, sec_r = reference(net, X, names, args.cache)
+    Zr, it_r, conv_r, sec_r = reference(net, X, names, args.cache, args.limit)
     if args.only == "reference":
         print(f"reference computed in {sec_r:.0f} s")
         return 0
