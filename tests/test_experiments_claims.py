@@ -82,7 +82,8 @@ def test_every_number_in_the_report_is_in_the_metrics():
     models = _paperlike()
     m = {"run": {"suite": "physical", "profile": "quick", "seed": 0, "data": "simulated",
                  "command": "multipred reproduce", "multipred_version": "0", "commit": None},
-         "settings": QUICK.to_dict(), "data": {"train": 10, "test1": 40, "test2": 40},
+         "settings": QUICK.to_dict(),
+         "data": {"sizes": {"train": 10, "test1": 40, "test2": 40}},
          "test_sets": ["test1", "test2"], "models": models,
          "paper": {"physical_rsa": {}, "sim_roc": {}},
          "claims": check_claims(models, "physical", 0.001),
