@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from multipred.pcn._kernels import FASTMATH, _rowdot_pairs
+from multipred.pcn._kernels import FASTMATH, _rank_row, _rowdot_pairs
 
 #: rows of W per block (kept in L2 between the dot products and the accumulation)
 ROWS = 8
@@ -159,8 +159,7 @@ def cause_pass(W, dd, c, lr, e_above, back, a_next, parts):
 @njit(cache=True, fastmath=FASTMATH, parallel=True, boundscheck=False)
 def rank_forward(W, alpha, c, dd, c_next, a_next, parts):
     """``W += alpha c.T @ dd`` in place, then ``a_next = c_next @ W`` (the updated ``W``)."""
-    K, J = W.shape
-    B = c.shape[0]
+    K = W.shape[0]
     n_chunks = parts.shape[0]
     for ch in prange(n_chunks):
         part = parts[ch]
@@ -169,29 +168,7 @@ def rank_forward(W, alpha, c, dd, c_next, a_next, parts):
         for k0 in range(r0, r1, ROWS):
             k1 = min(r1, k0 + ROWS)
             for k in range(k0, k1):
-                wk = W[k]
-                b = 0
-                while b + 5 <= B:
-                    s0 = alpha * c[b, k]
-                    s1 = alpha * c[b + 1, k]
-                    s2 = alpha * c[b + 2, k]
-                    s3 = alpha * c[b + 3, k]
-                    s4 = alpha * c[b + 4, k]
-                    d0 = dd[b]
-                    d1 = dd[b + 1]
-                    d2 = dd[b + 2]
-                    d3 = dd[b + 3]
-                    d4 = dd[b + 4]
-                    for j in range(J):
-                        wk[j] = wk[j] + (s0 * d0[j] + s1 * d1[j] + s2 * d2[j] + s3 * d3[j]
-                                         + s4 * d4[j])
-                    b += 5
-                while b < B:
-                    s = alpha * c[b, k]
-                    db = dd[b]
-                    for j in range(J):
-                        wk[j] = wk[j] + s * db[j]
-                    b += 1
+                _rank_row(W[k], alpha, c, dd, k)
             _axpy_rows(c_next, W, k0, k1, part)
     _sum_parts(parts, a_next)
 

@@ -237,36 +237,46 @@ def update_latent(z, lr, back):
             z[b, k] -= lr * (-2.0 * back[b, k])
 
 
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False, inline="always")
+def _rank_row(wk, alpha, c, dd, k):
+    """``wk += alpha * sum_b c[b, k] * dd[b]`` for one row ``wk = W[k]`` of ``W``.
+
+    Five samples at a time: one load and one store of ``W`` per five multiply-adds; leftover
+    samples one by one. Shared by :func:`rank_update` and the fused ``rank_forward``.
+    """
+    B = c.shape[0]
+    J = wk.shape[0]
+    b = 0
+    while b + 5 <= B:
+        s0 = alpha * c[b, k]
+        s1 = alpha * c[b + 1, k]
+        s2 = alpha * c[b + 2, k]
+        s3 = alpha * c[b + 3, k]
+        s4 = alpha * c[b + 4, k]
+        d0 = dd[b]
+        d1 = dd[b + 1]
+        d2 = dd[b + 2]
+        d3 = dd[b + 3]
+        d4 = dd[b + 4]
+        for j in range(J):
+            wk[j] = wk[j] + (s0 * d0[j] + s1 * d1[j] + s2 * d2[j] + s3 * d3[j] + s4 * d4[j])
+        b += 5
+    while b < B:
+        s = alpha * c[b, k]
+        db = dd[b]
+        for j in range(J):
+            wk[j] = wk[j] + s * db[j]
+        b += 1
+
+
 @njit(cache=True, fastmath=FASTMATH, parallel=True, boundscheck=False)
 def rank_update(W, alpha, c, dd):
     """``W[k, j] += alpha * sum_b c[b, k] * dd[b, j]`` in place (``W += alpha c.T @ dd``).
 
-    Rows of ``W`` are split between threads; each row is updated from five samples at a time
-    (one load and one store of ``W`` per five multiply-adds).
+    Rows of ``W`` are split between threads; each row is updated by :func:`_rank_row`.
     """
-    K, J = W.shape
-    B = c.shape[0]
-    B5 = (B // 5) * 5
+    K = W.shape[0]
     n_chunks = min(K, 64)
     for ch in prange(n_chunks):
         for k in range((K * ch) // n_chunks, (K * (ch + 1)) // n_chunks):
-            wk = W[k]
-            for b0 in range(0, B5, 5):
-                s0 = alpha * c[b0, k]
-                s1 = alpha * c[b0 + 1, k]
-                s2 = alpha * c[b0 + 2, k]
-                s3 = alpha * c[b0 + 3, k]
-                s4 = alpha * c[b0 + 4, k]
-                d0 = dd[b0]
-                d1 = dd[b0 + 1]
-                d2 = dd[b0 + 2]
-                d3 = dd[b0 + 3]
-                d4 = dd[b0 + 4]
-                for j in range(J):
-                    wk[j] = wk[j] + (s0 * d0[j] + s1 * d1[j] + s2 * d2[j] + s3 * d3[j]
-                                     + s4 * d4[j])
-            for b in range(B5, B):
-                s = alpha * c[b, k]
-                db = dd[b]
-                for j in range(J):
-                    wk[j] = wk[j] + s * db[j]
+            _rank_row(W[k], alpha, c, dd, k)
