@@ -289,14 +289,6 @@ FIGURES = {"trajectories": fig_trajectories, "rdms": fig_rdms,
 def make_figures(folder: Path, fi: FigureInputs) -> list[tuple[str, str]]:
     """Save every figure the run supports as PNG into ``folder``; return ``[(path, caption)]``
     with paths relative to the folder's parent (the report's folder)."""
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    out = []
-    for name, fn in FIGURES.items():
-        made = fn(fi)
-        if made is None:
-            continue
-        fig, caption = made
-        fig.savefig(folder / f"{name}.png", dpi=90, bbox_inches="tight")
-        out.append((f"{folder.name}/{name}.png", caption))
-    return out
+    from multipred.plots._mpl import save_figures
+
+    return save_figures(folder, FIGURES.items(), fi)

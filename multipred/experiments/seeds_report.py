@@ -111,14 +111,7 @@ def seeds_figures(folder: Path, m: dict) -> list:
     except ImportError as exc:  # matplotlib missing: the report still has every number
         log.warning("figures skipped: %s", exc)
         return []
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    out = []
-    for name, fn in (("claims_over_seeds", claims_figure), ("rsa_over_seeds", rsa_figure)):
-        made = fn(m)
-        if made is None:
-            continue
-        fig, caption = made
-        fig.savefig(folder / f"{name}.png", dpi=90, bbox_inches="tight")
-        out.append((f"{folder.name}/{name}.png", caption))
-    return out
+    from multipred.plots._mpl import save_figures
+
+    return save_figures(folder, (("claims_over_seeds", claims_figure),
+                                 ("rsa_over_seeds", rsa_figure)), m)

@@ -58,3 +58,24 @@ def check_set_starts(set_starts, n: int) -> np.ndarray:
         raise ValueError(f"set_starts must be increasing sample indices starting at 0 and "
                          f"below {n}, got {np.asarray(set_starts).tolist()}")
     return s
+
+
+def save_figures(folder, makers, arg) -> list[tuple[str, str]]:
+    """Draw ``fn(arg)`` for every ``(name, fn)`` of ``makers`` into ``folder/<name>.png``.
+
+    A maker returns ``(Figure, caption)`` or ``None`` (nothing to draw for this run). Returns
+    ``[(path, caption)]`` with paths relative to the folder's parent (the report's folder).
+    """
+    from pathlib import Path
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for name, fn in makers:
+        made = fn(arg)
+        if made is None:
+            continue
+        fig, caption = made
+        fig.savefig(folder / f"{name}.png", dpi=90, bbox_inches="tight")
+        out.append((f"{folder.name}/{name}.png", caption))
+    return out
