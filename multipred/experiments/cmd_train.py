@@ -20,6 +20,9 @@ def add_arguments(p):
                    help="training settings: 'quick' (few epochs) or 'paper' (200 epochs)")
     p.add_argument("--epochs", type=int, default=None, help="override the profile's epochs")
     p.add_argument("--seed", type=int, default=0, help="seed of the model")
+    p.add_argument("--no-resume", dest="resume", action="store_false",
+                   help="keep no checkpoints (by default OUT/checkpoints/ holds one every 10 "
+                        "epochs, and the same command continues from it after an interruption)")
 
 
 def run(args) -> int:
@@ -28,6 +31,6 @@ def run(args) -> int:
     if args.epochs is not None and args.epochs < 1:
         raise ValueError(f"--epochs must be >= 1, got {args.epochs}")
     out = train_model(args.model, args.data, args.out, profile=args.profile, seed=args.seed,
-                      epochs=args.epochs)
+                      epochs=args.epochs, resume=args.resume)
     print(f"trained {args.model}; saved in {out}")
     return 0

@@ -6,7 +6,9 @@ A trained model is a folder: ``entry.json`` (model name, profile, seed, input si
 
 from __future__ import annotations
 
+import hashlib
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -26,9 +28,25 @@ def _read_sets(data) -> dict:
     return load_suite(data)
 
 
+def _training_fingerprint(model: str, prof, seed: int, train) -> str:
+    """Digest of everything a checkpoint's training depends on: model, settings, seed, data."""
+    h = hashlib.sha256(json.dumps({"model": model, "profile": prof.to_dict(), "seed": seed},
+                                  sort_keys=True, default=str).encode())
+    for m in ("visual", "tactile", "poses"):
+        h.update(np.ascontiguousarray(getattr(train, m)).tobytes())
+    return h.hexdigest()[:16]
+
+
 def train_model(model: str, data, out, *, profile: str = "quick", seed: int = 0,
-                epochs: int | None = None) -> Path:
-    """Fit ``model`` on the training set of ``data`` and save it, with its preprocessor, in ``out``."""
+                epochs: int | None = None, resume: bool = True) -> Path:
+    """Fit ``model`` on the training set of ``data`` and save it, with its preprocessor, in ``out``.
+
+    With ``resume`` (default) training checkpoints go to ``out/checkpoints/<fingerprint>/``
+    every ``CHECKPOINT_EVERY`` epochs, where the fingerprint digests the model, its settings,
+    the seed and the training data: running the same command again after an interruption
+    continues from the last checkpoint (exactly: the optimiser and random-generator states are
+    kept), while any change starts afresh. The checkpoints are deleted once the model is saved.
+    """
     from multipred.data import Preprocessor
 
     prof = get_profile(profile).with_overrides(epochs=epochs)
@@ -41,10 +59,16 @@ def train_model(model: str, data, out, *, profile: str = "quick", seed: int = 0,
         raise ValueError(f"model {model!r} has nothing to train; use 'multipred evaluate' directly")
     pre = Preprocessor().fit(train)
     inputs = {m: v for m, v in pre.transform(train).items() if m in prof.modalities}
-    summary = entry.fit(inputs)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    scratch = None
+    if resume:
+        scratch = out / "checkpoints" / _training_fingerprint(model, prof, seed, train)
+        scratch.mkdir(parents=True, exist_ok=True)
+    summary = entry.fit(inputs, scratch=scratch)
     entry.save(out)
+    if scratch is not None:
+        shutil.rmtree(scratch.parent, ignore_errors=True)
     (out / "preprocessor.json").write_text(json.dumps(pre.to_dict(), indent=1))
     (out / "entry.json").write_text(json.dumps(
         {"model": model, "profile": prof.to_dict(), "seed": seed,
