@@ -70,9 +70,12 @@ def run_dask(graph: Sequence[Stage], *, workers: int | None = None, scheduler: s
         if scheduler is not None:
             client = stack.enter_context(dd.Client(scheduler))
         else:
+            # One thread per worker for every library: Dask's nanny already sets the BLAS and
+            # OpenMP counts to 1; Numba's pool would otherwise start one thread per core in
+            # each worker and oversubscribe the cores (docs/experiments.md, "Where stages run").
             cluster = stack.enter_context(dd.LocalCluster(
                 n_workers=workers, threads_per_worker=1, processes=True, memory_limit=0,
-                dashboard_address=None))
+                dashboard_address=None, env={"NUMBA_NUM_THREADS": "1"}))
             client = stack.enter_context(dd.Client(cluster))
         futures = {}
         for s in topological(graph):
