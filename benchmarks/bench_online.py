@@ -130,15 +130,17 @@ def reference(net, X, names, cache, limit=None):
     tag = "all" if limit is None else f"first{limit}"
     path = None if cache is None else os.path.join(cache, f"reference-{tag}.npz")
     if path and os.path.exists(path):
-        with np.load(path) as z:
-            return z["Z"], z["n_iter"], z["converged"], float(z["seconds"])
+        with np.load(path) as z:  # "threads": how many computed it (older caches: unknown)
+            threads = int(z["threads"]) if "threads" in z.files else None
+            return z["Z"], z["n_iter"], z["converged"], float(z["seconds"]), threads
     allx = {m: np.concatenate([X[s][m] for s in names]) for m in net.modalities}
     t0 = time.perf_counter()
     Z, info = net.transform(allx, max_iter=500, tol="reference", return_info=True)
     sec = time.perf_counter() - t0
     if path:
-        np.savez(path, Z=Z, n_iter=info["n_iter"], converged=info["converged"], seconds=sec)
-    return Z, info["n_iter"], info["converged"], sec
+        np.savez(path, Z=Z, n_iter=info["n_iter"], converged=info["converged"], seconds=sec,
+                 threads=net.n_threads)
+    return Z, info["n_iter"], info["converged"], sec, net.n_threads
 
 
 def amortiser(net, sets, pre, n, cache):
@@ -218,12 +220,12 @@ def main(args):
         sec = amortiser(net, sets, pre, args.amortise_samples, args.cache)
         print(f"amortiser fitted in {sec:.0f} s")
         return 0
-    Zr, it_r, conv_r, sec_r = reference(net, X, names, args.cache, args.limit)
+    Zr, it_r, conv_r, sec_r, thr_r = reference(net, X, names, args.cache, args.limit)
     if args.only == "reference":
         print(f"reference computed in {sec_r:.0f} s")
         return 0
     ref = scores(Zr, P, names)
-    print(f"reference (batched, 500 iterations max, tol='reference', {args.ref_threads} threads,"
+    print(f"reference (batched, 500 iterations max, tol='reference', {thr_r or '?'} threads,"
           f" {sec_r:.0f} s): iterations median {np.median(it_r):.0f}, {conv_r.mean():.1%} met "
           f"the criteria; pooled rho {ref['pooled_rho']:.4f}, all-sets rho "
           f"{ref['all_sets_rho']:.4f}, view-cell threshold {ref['threshold']:.3f}, closures "
