@@ -307,7 +307,60 @@ def main(argv=None):
     print(f"  at this rate 7200 inferences of 500 iterations (the sim evaluation without early "
           f"stopping) take {7200 * 500 * per:.0f} s; the arithmetic floor at the GEMM peak is "
           f"{7200 * 500 * 4 * sizes / peak / 1e9:.0f} s")
+    eval_shape(np, net, data, sizes, peak, quick, rounds)
     return 0
+
+
+def eval_shape(np, net, data, sizes, peak, quick, rounds):
+    """The ``sim`` evaluation's own batch shape against what bounds it.
+
+    The evaluation queues 7200 rows (2400 test samples x 3 conditions) with ``batch_size``
+    256, so ``infer_many`` keeps 249 rows in flight. At that shape a step is the visual
+    layer's two BLAS products (prediction ``c @ W``, back-projection ``dd @ W.T``) plus
+    everything else; timing those two products alone at the same shape, in the same run,
+    gives the bound and how close the step comes to it.
+    """
+    n_queue = 7200
+    rows = -(-n_queue // -(-n_queue // 256))  # 249, as Engine.infer chunks the queue
+    if quick:
+        rows = 48
+    iters = 5 if quick else 20
+    conds = [("visual", "tactile"), ("visual",), ("tactile",)]
+    per = -(-rows // len(conds))
+    ev = {m: np.resize(a, (per, a.shape[1])) for m, a in data.items()}
+    sets = [{m: ev[m] for m in c} for c in conds]
+    rows = per * len(conds)
+    W = net.weights["visual"][0]
+    rng = np.random.default_rng(1)
+    c = rng.random((rows, W.shape[0]), dtype=np.float32)
+    a = np.empty((rows, W.shape[1]), np.float32)
+    back = np.empty_like(c)
+
+    def products():
+        for _ in range(iters):
+            np.matmul(c, W, out=a)
+            np.matmul(a, W.T, out=back)
+
+    net.infer_many(sets, max_iter=2, tol=0)
+    fns = {"step": lambda: net.infer_many(sets, max_iter=iters, tol=0),
+           "gemm": products, "gemm@1": products}
+    shape = "quick run; the sim evaluation keeps 249" if quick else \
+        "the sim evaluation's chunk of its 7200-row queue"
+    print(f"\nevaluation shape: {rows} rows in flight ({shape}), {iters} iterations, best of "
+          f"{rounds} interleaved rounds ({load()}):")
+    t = merge(best_of(fns, rounds))
+    step = t["step"] / iters
+    gemm = t["gemm"] / iters
+    fl_gemm = 2 * 2 * rows * W.size
+    fl_step = 2 * 2 * sizes * rows
+    print(f"  one step {step * 1e3:.1f} ms ({rows / step:.0f} sample-iterations/s, "
+          f"{fl_step / step / 1e9:.0f} GFLOP/s useful)")
+    print(f"  the visual layer's two products alone {gemm * 1e3:.1f} ms "
+          f"({fl_gemm / gemm / 1e9:.0f} GFLOP/s, {fl_gemm / gemm / 1e9 / peak:.0%} of the "
+          f"2000^3 GEMM peak): the step takes {step / gemm:.2f}x its bound "
+          f"({W.size / sizes:.1%} of the step's multiply-adds are in them)")
+    print(f"  7200 inferences of 500 iterations at this rate: {n_queue * 500 * step / rows:.0f} s; "
+          f"bound by those products at this shape: {n_queue * 500 * gemm / rows:.0f} s")
 
 
 if __name__ == "__main__":

@@ -55,6 +55,38 @@ def test_act_error(dtype, leak):
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_act_error_variants_and_dispatch(dtype):
+    """The no-``e`` variant equals the full kernel exactly; the ops-level call with and without
+    ``e`` equals the NumPy twin."""
+    from multipred.pcn import _ops
+
+    rng = np.random.default_rng(3)
+    a = rng.standard_normal((13, 211)).astype(dtype)
+    a[2, :5] = 0.0
+    t = rng.uniform(0, 1, a.shape).astype(dtype)
+    leak = dtype(0.2)
+    e0, dd0, sse0 = np.empty_like(a), np.empty_like(a), np.empty(13)
+    _kernels.act_error(a, t, leak, e0, dd0, sse0)
+    dd2, sse2 = np.full_like(a, np.nan), np.full(13, np.nan)
+    _kernels.act_delta(a, t, leak, dd2, sse2)
+    assert np.array_equal(dd0, dd2) and np.array_equal(sse0, sse2)
+    ops, twin = _ops.get_ops("numba"), _ops.get_ops("numpy")
+    for shape in ((13, 211), (3, 1030)):
+        a = rng.standard_normal(shape).astype(dtype)
+        t = rng.uniform(0, 1, shape).astype(dtype)
+        res = []
+        for o in (ops, twin):
+            for keep_e in (True, False):
+                e = np.empty_like(a) if keep_e else None
+                dd, sse = np.empty_like(a), np.empty(shape[0])
+                o.act_error(a, t, leak, e, dd, sse)
+                res.append((dd, sse) if e is None else (dd, sse, e))
+        for r in res[1:]:
+            for x, y in zip(res[0], r):
+                assert np.allclose(x, y, rtol=tol(dtype), atol=tol(dtype))
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_cause_and_latent_updates(dtype):
     rng = np.random.default_rng(2)
     c = rng.standard_normal((4, 9)).astype(dtype)

@@ -199,23 +199,37 @@ def rowdot_serial(A, M, out, accumulate=False):
     return out
 
 
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False, inline="always")
+def _act_row(a, t, leak, e, dd, b, with_e):
+    """Row ``b`` of the activation / error pass; returns the row's sum of squared errors."""
+    s = 0.0
+    for j in range(a.shape[1]):
+        v = a[b, j]
+        if v > 0:
+            err = t[b, j] - v
+            dd[b, j] = err
+        else:
+            err = t[b, j] - leak * v
+            dd[b, j] = leak * err
+        if with_e:
+            e[b, j] = err
+        s += err * err
+    return s
+
+
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
 def act_error(a, t, leak, e, dd, sse):
     """Fused ``p = f(a)``, ``e = t - p``, ``dd = e * f'(a)``, ``sse[b] = sum_j e**2``."""
-    B, J = a.shape
-    for b in range(B):
-        s = 0.0
-        for j in range(J):
-            v = a[b, j]
-            if v > 0:
-                err = t[b, j] - v
-                dd[b, j] = err
-            else:
-                err = t[b, j] - leak * v
-                dd[b, j] = leak * err
-            e[b, j] = err
-            s += err * err
-        sse[b] = s
+    for b in range(a.shape[0]):
+        sse[b] = _act_row(a, t, leak, e, dd, b, True)
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False)
+def act_delta(a, t, leak, dd, sse):
+    """:func:`act_error` without writing ``e`` (a layer whose error nobody reads: the input
+    layer's, whose only uses are ``dd`` and ``sse``)."""
+    for b in range(a.shape[0]):
+        sse[b] = _act_row(a, t, leak, dd, dd, b, False)
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)

@@ -26,10 +26,13 @@ def act_error(a, t, leak, e, dd, sse):
     """Fused activation, error and derivative pass.
 
     ``p = f(a)`` with ``f(v) = v`` for ``v > 0`` else ``leak * v``; ``e = t - p``;
-    ``dd = e * f'(a)``; ``sse[b] = sum_j e[b, j]**2``. Writes ``e``, ``dd``, ``sse`` in place.
+    ``dd = e * f'(a)``; ``sse[b] = sum_j e[b, j]**2``. Writes ``e``, ``dd``, ``sse`` in place;
+    ``e=None`` computes the error without keeping it (the kernels' ``act_delta``).
     """
     pos = a > 0
     p = np.where(pos, a, leak * a)
+    if e is None:
+        e = np.empty_like(dd)
     e[...] = t - p
     dd[...] = np.where(pos, e, leak * e)
     sse[...] = np.einsum("ij,ij->i", e, e, dtype=np.float64)

@@ -79,7 +79,18 @@ class NumbaOps(NumpyOps):
         np.matmul(dd, W.T, out=out)
         return out
 
-    act_error = staticmethod(_kernels.act_error)
+    @staticmethod
+    def act_error(a, t, leak, e, dd, sse):
+        """The fused activation / error pass; ``e=None`` skips writing the error (the input
+        layer's error is never read: 0.5 ms less per step at the sim evaluation's 249 x 10800).
+
+        One thread: sharing the rows between the Numba threads was measured slower at that
+        shape, in the middle of the BLAS products (their threads are still spinning)."""
+        if e is None:
+            _kernels.act_delta(a, t, leak, dd, sse)
+        else:
+            _kernels.act_error(a, t, leak, e, dd, sse)
+
     update_causes = staticmethod(_kernels.update_causes)
     update_latent = staticmethod(_kernels.update_latent)
 

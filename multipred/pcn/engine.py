@@ -92,7 +92,8 @@ class Workspace:
         for m, sizes in net.modalities.items():
             widths = [net.input_dims_[m]] + list(sizes[:-1])
             self.a[m] = [np.empty((B, w), dt) for w in widths]
-            self.e[m] = [np.empty((B, w), dt) for w in widths]
+            # the input layer's error is never read (only its dd and sse): no buffer
+            self.e[m] = [None] + [np.empty((B, w), dt) for w in widths[1:]]
             self.dd[m] = [np.empty((B, w), dt) for w in widths]
             self.sse[m] = [np.empty(B, np.float64) for _ in widths]
             self.back[m] = [np.empty((B, s), dt) for s in sizes]
