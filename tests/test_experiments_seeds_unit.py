@@ -10,7 +10,7 @@ from scipy import stats
 
 from multipred.experiments.claims import check_claims, claim_margins
 from multipred.experiments.graph import Stage, run_serial, stage_keys, topological
-from multipred.experiments.seeds import across, across_seeds
+from multipred.experiments.seeds import across, across_seeds, value_range
 from tests.test_experiments_claims import _paperlike
 
 
@@ -24,6 +24,21 @@ def test_across_matches_a_t_interval():
     assert a["ci95"] == pytest.approx([x.mean() - half, x.mean() + half])
     one = across([0.4])
     assert one["mean"] == 0.4 and one["sd"] is None and one["ci95"] is None
+
+
+def test_across_clips_the_interval_to_the_numbers_range():
+    shares = [0.0, 0.02, 0.9]
+    free, clipped = across(shares), across(shares, value_range("rsa/both/pooled/fraction_significant"))
+    assert free["ci95"][0] < 0 and free["ci95"][1] > 1  # t = 4.3 with three seeds
+    assert clipped["ci95"] == [0.0, 1.0]
+    assert clipped["mean"] == free["mean"] and clipped["sd"] == free["sd"]
+    assert value_range("rsa/touch/all_sets/mean_rho") == (-1.0, 1.0)
+    assert value_range("reconstruction/both/visual/mean_mse") == (0.0, np.inf)
+    assert value_range("roc_2_3/auc") == (0.0, 1.0)
+    assert value_range("viewcells/loop_closure_quality") == (0.0, 1.0)
+    assert value_range("something/else") is None
+    mse = across([0.01, 0.011, 0.3], value_range("x/mean_mse"))
+    assert mse["ci95"][0] == 0.0 and mse["ci95"][1] > 0.3
 
 
 def _seed_metrics(models, suite="physical"):

@@ -24,12 +24,30 @@ from multipred.experiments.profiles import CONDITIONS
 READINGS = ("pooled", "all_sets", "pooled_total_n")
 
 
-def across(values) -> dict:
+def value_range(name: str):
+    """The range a headline number can take, from its name (``None``: unbounded).
+
+    Shares and areas (``fraction_significant``, ROC ``auc``, ``loop_closure_quality``) lie in
+    [0, 1], correlations (``mean_rho``) in [-1, 1], errors (``mean_mse``) in [0, inf).
+    """
+    last = name.rsplit("/", 1)[-1]
+    if last in ("fraction_significant", "auc", "loop_closure_quality"):
+        return (0.0, 1.0)
+    if last == "mean_rho":
+        return (-1.0, 1.0)
+    if last == "mean_mse":
+        return (0.0, math.inf)
+    return None
+
+
+def across(values, bounds=None) -> dict:
     """``{"mean", "sd", "ci95", "n", "values"}`` of the finite numbers in ``values``.
 
     ``sd`` and ``ci95`` are ``None`` for fewer than two numbers; ``ci95`` is the t interval of
     the mean, ``[mean - t sd / sqrt(n), mean + t sd / sqrt(n)]``, t the 97.5 % quantile of
-    Student's t with n - 1 degrees of freedom.
+    Student's t with n - 1 degrees of freedom. With ``bounds`` ``(lo, hi)`` (the range the
+    number can take, e.g. :func:`value_range`) the interval is clipped to it: with three seeds
+    t is 4.3, and a share's interval would otherwise reach below 0 or above 1.
     """
     vals = [None if v is None or not math.isfinite(float(v)) else float(v) for v in values]
     x = np.array([v for v in vals if v is not None], dtype=np.float64)
@@ -39,7 +57,10 @@ def across(values) -> dict:
     if x.size >= 2:
         sd = float(x.std(ddof=1))
         half = float(stats.t.ppf(0.975, x.size - 1)) * sd / math.sqrt(x.size)
-        out["sd"], out["ci95"] = sd, [out["mean"] - half, out["mean"] + half]
+        lo, hi = out["mean"] - half, out["mean"] + half
+        if bounds is not None:
+            lo, hi = max(lo, bounds[0]), min(hi, bounds[1])
+        out["sd"], out["ci95"] = sd, [lo, hi]
     return out
 
 
@@ -77,7 +98,8 @@ def across_seeds(per_seed: dict) -> dict:
     for m in models:
         rows = [headline_numbers(per_seed[s]["models"].get(m, {})) for s in seeds]
         names = list(dict.fromkeys(k for r in rows for k in r))
-        out["models"][m] = {k: across([r.get(k) for r in rows]) for k in names}
+        out["models"][m] = {k: across([r.get(k) for r in rows], value_range(k))
+                            for k in names}
     first = per_seed[seeds[0]]
     suite, alpha = first["run"]["suite"], first["settings"]["rsa_alpha"]
     margins = {s: claim_margins(per_seed[s]["models"], suite, alpha) for s in seeds}

@@ -59,7 +59,8 @@ def render_seeds_markdown(m: dict, figures: list) -> str:
     if m.get("total_seconds") is not None:
         lines += [f"- wall time of this run: {m['total_seconds']:.1f} s", ""]
     lines += [("Every number below is given over seeds as mean ± standard deviation [95 % "
-               "interval of the mean, Student's t with n - 1 degrees of freedom]."), ""]
+               "interval of the mean, Student's t with n - 1 degrees of freedom, clipped to "
+               "the range the number can take]."), ""]
     lines += ["## The paper's claims, judged in every seed", "",
               ("*reproduced*: holds in every seed; *not reproduced*: fails in every seed; "
                "*mixed*: otherwise. Margins are positive where the claim holds; comparisons "
