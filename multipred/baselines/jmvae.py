@@ -59,6 +59,22 @@ def _torch():
     return torch
 
 
+def flush_subnormals():
+    """Switch on flush-to-zero (FTZ/DAZ) now, for this thread and every thread created later.
+
+    Call it before any thread pool starts when a process will train a JMVAE after other work:
+    the mode is per thread and copied to a thread when it is created. Observed in a
+    paper-profile run (physical suite, MultiPredNet trained in the same process first): while
+    JMVAE-zero trained, the OpenMP worker thread that Numba had started for MultiPredNet had
+    neither FTZ nor DAZ set and had met subnormal operands (gdb: MXCSR 0x1fb2, the main thread
+    0x9ff2), and the epochs took 9 s on 1270 samples, about twice the rate per sample of a run
+    whose JMVAE trained in a fresh process. Results could then also depend on which thread
+    computed what. ``multipred reproduce`` calls this before its first stage whenever a JMVAE is
+    in the run. Needs torch (the ``jmvae`` extra).
+    """
+    _torch()
+
+
 @contextmanager
 def _num_threads(torch, n):
     """Run the block with ``n`` torch intra-op threads, then restore the previous count."""

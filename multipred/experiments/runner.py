@@ -58,6 +58,21 @@ def _check_seeds(seed, seeds) -> list:
     return seeds
 
 
+def prepare_threads(models) -> None:
+    """Set the process-wide floating-point mode the run's models need, before any thread pool.
+
+    With a JMVAE in the run, flush-to-zero is switched on now
+    (:func:`multipred.baselines.jmvae.flush_subnormals`), so that the thread pools started later
+    (Numba's, which torch shares, and torch's own) all inherit it; set only when the first JMVAE
+    stage ran, after a MultiPredNet stage had started the shared pool, it reached the main
+    thread alone. Values below 1.2e-38 then count as zero for every stage of the process.
+    """
+    if any(m.startswith("jmvae") for m in models):
+        from multipred.baselines.jmvae import flush_subnormals
+
+        flush_subnormals()
+
+
 def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/quick", *,
               seed: int = 0, seeds=None, data: str | Path | None = None, models=None,
               scale: float | None = None, epochs: int | None = None,
@@ -130,6 +145,7 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
                             data_dir=None if data is None else data.resolve(),
                             prefix="" if single else f"seed-{s}/", progress=not quiet)
     if workers is None and scheduler is None:
+        prepare_threads(models)
         results = run_serial(graph, log=say)
     else:
         from multipred.experiments.dask_engine import run_dask
