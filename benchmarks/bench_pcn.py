@@ -172,6 +172,38 @@ def best_of(fns, rounds):
     return best
 
 
+def misaligned(np, a, offset=16):
+    """A copy of ``a`` starting ``offset`` bytes past a 64-byte cache line: where NumPy's
+    allocator (glibc ``malloc``/``mmap``) usually puts a large array, and where the model's
+    own arrays were before they were aligned (``multipred/pcn/_memory.py``)."""
+    buf = np.empty(a.nbytes + 128, np.uint8)
+    start = (-buf.ctypes.data) % 64 + offset
+    out = buf[start:start + a.nbytes].view(a.dtype).reshape(a.shape)
+    out[...] = a
+    return out
+
+
+def unaligned_placement(np, fn, offset=16):
+    """``fn`` wrapped so that, while it runs, the model allocates its workspaces, cached
+    predictions and minibatch copies ``offset`` bytes past a cache line (as before they were
+    aligned: NumPy's usual placement of large arrays), instead of on a 64-byte boundary."""
+    from multipred.pcn import _memory
+
+    aligned_empty = _memory.empty
+
+    def shifted_empty(shape, dtype):
+        a = aligned_empty(shape, dtype)
+        return misaligned(np, a, offset) if a.size else a
+
+    def run():
+        _memory.empty = shifted_empty
+        try:
+            return fn()
+        finally:
+            _memory.empty = aligned_empty
+    return run
+
+
 def merge(t):
     """Best over BLAS thread counts: ``{"x": .., "x@1": ..}`` -> ``{"x": min}``."""
     out = {}
@@ -228,21 +260,27 @@ def main(argv=None):
     flop_per_sample = 2 * sizes * (2 * STEPS + 2)
 
     # ---- training: one epoch in order, every configuration from the same start
-    def numba_net(backend, n_threads=None):
+    def numba_net(backend, n_threads=None, offset=None):
         net = MultiPredNet(**PAPER, seed=0, backend=backend, n_threads=n_threads)
         net.initialize(DIMS)
+        if offset is not None:  # the weights where NumPy would have put them
+            net.weights = {m: [misaligned(np, W, offset) for W in ws]
+                           for m, ws in net.weights.items()}
         net.fit({m: a[:BATCH] for m, a in data.items()}, epochs=1, shuffle=False,
                 progress=False)  # compile, warm caches
         return net
 
     nets = {"numba": numba_net("numba"), "twin": numba_net("numpy"),
-            "numba@1": numba_net("numba", 1)}
+            "numba@1": numba_net("numba", 1), "split": numba_net("numba", offset=16),
+            "split@1": numba_net("numba", 1, offset=16)}
     plain = Plain(net0)
     C0 = {m: [np.full((n_train, s), np.float32(0.1)) for s in sz]
           for m, sz in PAPER["modalities"].items()}
     Z0 = np.full((n_train, PAPER["latent"]), np.float32(0.1))
     fns = {k: (lambda net=net: net.fit(data, epochs=1, shuffle=False, progress=False,
                                        reset_causes=True)) for k, net in nets.items()}
+    for k in ("split", "split@1"):  # the weights and every buffer where NumPy puts them
+        fns[k] = unaligned_placement(np, fns[k])
     fns["plain"] = lambda: plain.fit_epoch(data, {m: [c.copy() for c in cs]
                                                   for m, cs in C0.items()}, Z0.copy())
     fns["plain@1"] = fns["plain"]
@@ -257,6 +295,9 @@ def main(argv=None):
         gf = rate[k] * flop_per_sample / 1e9
         print(f"  {label:22s} {rate[k]:7.1f} samples/s  {gf:6.1f} GFLOP/s useful "
               f"({gf / peak:.0%} of the GEMM peak)")
+    print(f"  Numba backend with its weights and buffers 16 bytes past a cache line (NumPy's "
+          f"usual placement): {rate['split']:.1f} samples/s; aligned to 64 bytes "
+          f"{rate['numba'] / rate['split']:.2f}x that")
     print(f"  Numba / plain {rate['numba'] / rate['plain']:.2f}x (target >= 3x), Numba / twin "
           f"{rate['numba'] / rate['twin']:.2f}x; Numba {rate['numba']:.1f} samples/s "
           "(target >= 150)")

@@ -37,7 +37,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from multipred._validation import check_positive_float
-from multipred.pcn import _fused_kernels, _kernels
+from multipred.pcn import _fused_kernels, _kernels, _memory
 from multipred.pcn._ops import FUSED_BATCH, SMALL_BATCH, get_ops
 
 #: the authors' test-time criteria on per-sample MEAN squared errors: module layers input side
@@ -65,12 +65,14 @@ class State:
 
     def take(self, keep):
         """A new state with the rows ``keep`` (boolean mask or indices)."""
-        return State({m: [x[keep] for x in cs] for m, cs in self.c.items()}, self.z[keep],
-                     {k: a[keep] for k, a in self.pred.items()})
+        take = _memory.take_rows
+        return State({m: [take(x, keep) for x in cs] for m, cs in self.c.items()},
+                     take(self.z, keep), {k: take(a, keep) for k, a in self.pred.items()})
 
     def copy(self):
-        return State({m: [x.copy() for x in cs] for m, cs in self.c.items()}, self.z.copy(),
-                     {k: a.copy() for k, a in self.pred.items()})
+        copy = _memory.copy
+        return State({m: [copy(x) for x in cs] for m, cs in self.c.items()}, copy(self.z),
+                     {k: copy(a) for k, a in self.pred.items()})
 
     def put(self, rows, other, src=slice(None)):
         """Write ``other``'s rows ``src`` into this state's rows ``rows``."""
@@ -82,34 +84,37 @@ class State:
 
 
 class Workspace:
-    """Pre-allocated buffers of one inference step for a batch of ``B`` rows."""
+    """Pre-allocated buffers of one inference step for a batch of ``B`` rows (64-byte aligned,
+    see ``_memory``)."""
 
     def __init__(self, net, B):
         dt = net._dtype
+        empty = _memory.empty
         self.B = B
         self.dtype = dt
         self.a, self.e, self.dd, self.sse, self.back = {}, {}, {}, {}, {}
         for m, sizes in net.modalities.items():
             widths = [net.input_dims_[m]] + list(sizes[:-1])
-            self.a[m] = [np.empty((B, w), dt) for w in widths]
+            self.a[m] = [empty((B, w), dt) for w in widths]
             # the input layer's error is never read (only its dd and sse): no buffer
-            self.e[m] = [None] + [np.empty((B, w), dt) for w in widths[1:]]
-            self.dd[m] = [np.empty((B, w), dt) for w in widths]
-            self.sse[m] = [np.empty(B, np.float64) for _ in widths]
-            self.back[m] = [np.empty((B, s), dt) for s in sizes]
+            self.e[m] = [None] + [empty((B, w), dt) for w in widths[1:]]
+            self.dd[m] = [empty((B, w), dt) for w in widths]
+            self.sse[m] = [empty(B, np.float64) for _ in widths]
+            self.back[m] = [empty((B, s), dt) for s in sizes]
         K = net.latent
-        self.az = {m: np.empty((B, s[-1]), dt) for m, s in net.modalities.items()}
-        self.ez = {m: np.empty((B, s[-1]), dt) for m, s in net.modalities.items()}
-        self.ddz = {m: np.empty((B, s[-1]), dt) for m, s in net.modalities.items()}
-        self.ssez = {m: np.empty(B, np.float64) for m in net.modalities}
-        self.backz = {m: np.empty((B, K), dt) for m in net.modalities}
-        self.backz_sum = np.empty((B, K), dt)
+        self.az = {m: empty((B, s[-1]), dt) for m, s in net.modalities.items()}
+        self.ez = {m: empty((B, s[-1]), dt) for m, s in net.modalities.items()}
+        self.ddz = {m: empty((B, s[-1]), dt) for m, s in net.modalities.items()}
+        self.ssez = {m: empty(B, np.float64) for m in net.modalities}
+        self.backz = {m: empty((B, K), dt) for m in net.modalities}
+        self.backz_sum = empty((B, K), dt)
         self.parts = {}  # width -> (CHUNKS, B, width) scratch of the fused kernels
 
     def scratch(self, width):
         p = self.parts.get(width)
         if p is None:
-            p = self.parts[width] = np.empty((_fused_kernels.CHUNKS, self.B, width), self.dtype)
+            p = self.parts[width] = _memory.empty((_fused_kernels.CHUNKS, self.B, width),
+                                                  self.dtype)
         return p
 
 
@@ -207,7 +212,7 @@ class Engine:
         a = st.pred.get((m, i))
         if a is None:
             c, W = st.c[m][i], self.weights[m][i]
-            a = st.pred[(m, i)] = np.empty((c.shape[0], W.shape[1]), self.dtype)
+            a = st.pred[(m, i)] = _memory.empty((c.shape[0], W.shape[1]), self.dtype)
             _fused_kernels.forward_rows(c, W, a, ws.scratch(W.shape[1]))
         return a
 
@@ -222,9 +227,10 @@ class Engine:
         """Causes of ``B`` rows, every one at ``cause_init``."""
         net = self.net
         v = self.dtype.type(net.cause_init)
-        c = {m: [np.full((B, s), v, self.dtype) for s in sizes]
+        full = _memory.full
+        c = {m: [full((B, s), v, self.dtype) for s in sizes]
              for m, sizes in self.modalities.items()}
-        return State(c, np.full((B, net.latent), v, self.dtype))
+        return State(c, full((B, net.latent), v, self.dtype))
 
     def state_from(self, init, n, name="init"):
         """Validated starting causes of ``n`` rows from a dict shaped like ``infer``'s output.
@@ -385,7 +391,7 @@ class Engine:
                 nb = None if st_next is None else st_next.z.shape[0]
                 if nb is not None and self.fused(nb, m, i):
                     c_next = st_next.c[m][i]
-                    a = st_next.pred[(m, i)] = np.empty((nb, W.shape[1]), self.dtype)
+                    a = st_next.pred[(m, i)] = _memory.empty((nb, W.shape[1]), self.dtype)
                     _fused_kernels.rank_forward(W, alpha, st.c[m][i], ws.dd[m][i], c_next, a,
                                                 self.workspace(nb).scratch(W.shape[1]))
                 else:
@@ -447,7 +453,7 @@ class Engine:
         rows = np.arange(B)  # the sample each slot holds
         nxt = B
         st = out.take(rows)
-        x = {m: a[:B].copy() for m, a in X.items()}
+        x = {m: _memory.copy(a[:B]) for m, a in X.items()}
         pres = _rows(present, rows)
         its = np.zeros(B, np.int64)
         while rows.shape[0]:
@@ -485,6 +491,6 @@ class Engine:
                 keep[slots[k:]] = False
                 rows, its = rows[keep], its[keep]
                 st = st.take(keep)
-                x = {m: a[keep] for m, a in x.items()}
+                x = {m: _memory.take_rows(a, keep) for m, a in x.items()}
                 pres = _rows(pres, keep)
         return out, n_iter, conv

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from multipred._io import FileFormatError, load_npz, save_npz
+from multipred.pcn import _memory
 
 FORMAT = "multipred.MultiPredNet"
 FORMAT_VERSION = 2
@@ -114,13 +115,14 @@ def load_model(path):
         if not np.all(np.isfinite(a)):
             raise FileFormatError(f"{path}: array {k!r} holds NaN or infinite values")
     net.input_dims_ = {m: dims[m] for m in names}
-    net.weights = {m: [np.array(arrays[f"W_{i}_{l}"]) for l in range(len(net.modalities[m]))]
+    copy = _memory.copy  # 64-byte aligned, as initialize() allocates them
+    net.weights = {m: [copy(arrays[f"W_{i}_{l}"]) for l in range(len(net.modalities[m]))]
                    for i, m in enumerate(names)}
-    net.latent_weights = {m: np.array(arrays[f"Wz_{i}"]) for i, m in enumerate(names)}
+    net.latent_weights = {m: copy(arrays[f"Wz_{i}"]) for i, m in enumerate(names)}
     if has_train:
-        net._train = State({m: [np.array(arrays[f"C_{i}_{l}"])
+        net._train = State({m: [copy(arrays[f"C_{i}_{l}"])
                                  for l in range(len(net.modalities[m]))]
-                             for i, m in enumerate(names)}, np.array(arrays["Z"]))
+                             for i, m in enumerate(names)}, copy(arrays["Z"]))
     net.history_ = history
     try:
         net._rng.bit_generator.state = rng_state

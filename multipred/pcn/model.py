@@ -24,6 +24,7 @@ from multipred._validation import (
     check_positive_int,
     n_samples,
 )
+from multipred.pcn import _memory
 from multipred.pcn._ops import BACKENDS, numba_threads
 from multipred.pcn.engine import DEFAULT_TOL, REFERENCE_TOL, Engine, State, criteria  # noqa: F401
 
@@ -198,8 +199,9 @@ class MultiPredNet:
         weights = {}
         for m, sizes in self.modalities.items():
             below = [dims[m]] + list(sizes[:-1])
-            weights[m] = [_glorot(rng, n, nb).astype(self._dtype) for n, nb in zip(sizes, below)]
-        latent_w = {m: _glorot(rng, self.latent, s[-1]).astype(self._dtype)
+            weights[m] = [_memory.copy(_glorot(rng, n, nb), self._dtype)
+                          for n, nb in zip(sizes, below)]
+        latent_w = {m: _memory.copy(_glorot(rng, self.latent, s[-1]), self._dtype)
                     for m, s in self.modalities.items()}
         self.weights = weights
         self.latent_weights = latent_w
@@ -231,14 +233,14 @@ class MultiPredNet:
         if W.shape != shape:
             raise ValueError(f"{name} must have shape {shape}, got {W.shape}")
         if W.dtype != self._dtype or not W.flags.c_contiguous or not W.flags.writeable:
-            W = np.array(W, dtype=self._dtype, order="C")
+            W = _memory.copy(W, self._dtype)
         return W
 
     def _new_state(self, B):
         v = self._dtype.type(self.cause_init)
-        c = {m: [np.full((B, s), v, self._dtype) for s in sizes]
+        c = {m: [_memory.full((B, s), v, self._dtype) for s in sizes]
              for m, sizes in self.modalities.items()}
-        return State(c, np.full((B, self.latent), v, self._dtype))
+        return State(c, _memory.full((B, self.latent), v, self._dtype))
 
     # ------------------------------------------------------------------ training
     def fit(self, data, epochs=200, batch_size=10, inference_steps=20, shuffle=True,
@@ -319,7 +321,7 @@ class MultiPredNet:
                     idx = order[b0:b0 + B]
                     ws = engine.workspace(idx.shape[0])
                     st = self._train.take(idx) if st_next is None else st_next
-                    x = {m: X[m][idx] for m in self.modalities}
+                    x = {m: _memory.take_rows(X[m], idx) for m in self.modalities}
                     engine.train_minibatch(st, x, ws, inference_steps)
                     self._check_finite(ws, snapshot)
                     for m in self.modalities:
