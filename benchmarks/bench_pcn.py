@@ -252,6 +252,11 @@ def main(argv=None):
     print(f"machine ({load()}): float32 GEMM peak {peak:.0f} GFLOP/s (2000^3 sgemm), one read "
           f"of the visual matrix ({Wv.nbytes / 1e6:.1f} MB) {Wv.nbytes / bw / 1e6:.2f} ms "
           f"= {bw:.1f} GB/s")
+    fma = fma_peaks()
+    if fma:
+        print("  float32 FMA peak on registers (benchmarks/fma_peak.py), all cores: "
+              + ", ".join(f"{fma[w]:.0f} GFLOP/s at {w} bits" for w in sorted(fma))
+              + "; Numba's LLVM compiles the kernels to 256-bit vectors")
 
     # useful work: 2 products (prediction, back-projection) per layer per step, then the
     # final prediction and the weight update per minibatch
@@ -314,6 +319,7 @@ def main(argv=None):
     d = max(float(np.max(np.abs(ref.weights[m][0] - chk.W[m][0]))
                 / np.max(np.abs(chk.W[m][0] - net0.weights[m][0]))) for m in DIMS)
     print(f"  check: plain vs Numba weights after the epoch differ by {d:.1e} of the update")
+    fused_pass(np, nets["numba"], step_ms, fma, rounds)
 
     # ---- inference: three drop-out conditions, fixed iterations (tol=0)
     conds = [("visual", "tactile"), ("visual",), ("tactile",)]
@@ -352,6 +358,52 @@ def main(argv=None):
     return 0
 
 
+def fma_peaks():
+    """All-core register-only FMA peak per vector width (bits -> GFLOP/s), or {} if the
+    probe cannot run here."""
+    try:
+        from fma_peak import fma_peak
+    except ImportError:  # run from another folder: benchmarks/ not on the path
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        from fma_peak import fma_peak
+    out = {}
+    for lanes in (8, 16):
+        try:
+            out[32 * lanes] = fma_peak(lanes, os.cpu_count())
+        except Exception:  # no AVX-512, or LLVM cannot target this CPU
+            pass
+    return out
+
+
+def fused_pass(np, net, step_ms, fma, rounds):
+    """The visual layer's fused cause pass alone at minibatch 10: its rate against the FMA
+    peaks, and its share of a training cause update."""
+    from multipred.pcn import _fused_kernels, _memory
+
+    W = net.weights["visual"][0]
+    K, J = W.shape
+    rng = np.random.default_rng(2)
+    dd = _memory.copy(rng.standard_normal((BATCH, J), dtype=np.float32))
+    c = _memory.copy(rng.standard_normal((BATCH, K), dtype=np.float32))
+    e_above = _memory.full((BATCH, K), 0, np.float32)
+    back = _memory.empty((BATCH, K), np.float32)
+    a = _memory.empty((BATCH, J), np.float32)
+    parts = _memory.empty((_fused_kernels.CHUNKS, BATCH, J), np.float32)
+    lr = np.float32(0)  # causes stay put, so every call does the same work
+
+    def passes():
+        for _ in range(20):
+            _fused_kernels.cause_pass(W, dd, c, lr, e_above, back, a, parts)
+
+    t = best_of({"p": passes}, rounds)["p"] / 20
+    gf = 4 * BATCH * W.size / t / 1e9
+    peaks = ", ".join(f"{gf / v:.0%} of the {w}-bit" for w, v in sorted(fma.items()))
+    print(f"  the visual layer's fused cause pass alone (back-projection, move, next prediction; "
+          f"{K} x {J} at minibatch {BATCH}): {t * 1e3:.2f} ms, {gf:.0f} GFLOP/s"
+          + (f" ({peaks} FMA peak)" if fma else "")
+          + f", {t * 1e3 / step_ms:.0%} of a cause update")
+
+
 def eval_shape(np, net, data, sizes, peak, quick, rounds):
     """The ``sim`` evaluation's own batch shape against what bounds it.
 
@@ -383,25 +435,36 @@ def eval_shape(np, net, data, sizes, peak, quick, rounds):
             np.matmul(a, W.T, out=back)
 
     net.infer_many(sets, max_iter=2, tol=0)
-    fns = {"step": lambda: net.infer_many(sets, max_iter=iters, tol=0),
+    # a call pays once for checking the weights and queueing its rows (copies, masks,
+    # results); the evaluation makes one call for all its rows and runs up to 500 iterations
+    # per chunk, so the figure that matters is the marginal cost of a step: the time of
+    # 2 * iters iterations minus that of iters, over iters
+    fns = {"short": lambda: net.infer_many(sets, max_iter=iters, tol=0),
+           "long": lambda: net.infer_many(sets, max_iter=2 * iters, tol=0),
            "gemm": products, "gemm@1": products}
     shape = "quick run; the sim evaluation keeps 249" if quick else \
         "the sim evaluation's chunk of its 7200-row queue"
-    print(f"\nevaluation shape: {rows} rows in flight ({shape}), {iters} iterations, best of "
-          f"{rounds} interleaved rounds ({load()}):")
+    print(f"\nevaluation shape: {rows} rows in flight ({shape}), {iters} and {2 * iters} "
+          f"iterations, best of {rounds} interleaved rounds ({load()}):")
     t = merge(best_of(fns, rounds))
-    step = t["step"] / iters
+    step = (t["long"] - t["short"]) / iters
+    call = t["short"] - iters * step
     gemm = t["gemm"] / iters
     fl_gemm = 2 * 2 * rows * W.size
     fl_step = 2 * 2 * sizes * rows
     print(f"  one step {step * 1e3:.1f} ms ({rows / step:.0f} sample-iterations/s, "
-          f"{fl_step / step / 1e9:.0f} GFLOP/s useful)")
+          f"{fl_step / step / 1e9:.0f} GFLOP/s useful), plus {call * 1e3:.0f} ms per call "
+          f"for queueing its {rows} rows (the {iters}-iteration call: "
+          f"{t['short'] / iters * 1e3:.1f} ms a step)")
     print(f"  the visual layer's two products alone {gemm * 1e3:.1f} ms "
           f"({fl_gemm / gemm / 1e9:.0f} GFLOP/s, {fl_gemm / gemm / 1e9 / peak:.0%} of the "
           f"2000^3 GEMM peak): the step takes {step / gemm:.2f}x its bound "
           f"({W.size / sizes:.1%} of the step's multiply-adds are in them)")
-    print(f"  7200 inferences of 500 iterations at this rate: {n_queue * 500 * step / rows:.0f} s; "
-          f"bound by those products at this shape: {n_queue * 500 * gemm / rows:.0f} s")
+    chunks = -(-n_queue // rows)
+    print(f"  7200 inferences of 500 iterations at this rate: "
+          f"{chunks * 500 * step + call:.0f} s ({chunks} chunks of 500 steps in one call); bound "
+          f"by those products at "
+          f"this shape: {chunks * 500 * gemm:.0f} s")
 
 
 if __name__ == "__main__":
