@@ -60,3 +60,37 @@ def test_prepare_threads_only_for_jmvae_runs(monkeypatch):
     assert calls == []
     runner.prepare_threads(["multipred", "jmvae-kl"])
     assert calls == [1]
+
+
+
+DASK_SCRIPT = textwrap.dedent("""
+    import threading
+    import numpy as np
+    from multipred.experiments import dask_engine
+    from multipred.experiments.graph import Stage
+
+    dask_engine.execute_stage = lambda stage, *a: stage.name  # the stage itself is not run
+    tiny = np.full(8, np.finfo(np.float32).tiny, np.float32)
+
+    def worker(name, model):
+        before = int(np.count_nonzero(tiny * np.float32(0.5)))
+        dask_engine._task(Stage(name, name, "root", params={"model": model}), "k", [], {})
+        print(name, before, int(np.count_nonzero(tiny * np.float32(0.5))))
+
+    for name, model in (("train-multipred", "multipred"), ("train-jmvae-zero", "jmvae-zero")):
+        t = threading.Thread(target=worker, args=(name, model))  # a fresh thread, no FTZ
+        t.start()
+        t.join()
+""")
+
+
+def test_dask_tasks_flush_in_their_own_thread_before_jmvae_stages():
+    """A Dask worker runs a task in its executor thread, which may be newer than the first
+    JMVAE stage the worker ran: the task switches the mode on in that thread."""
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_DISABLE_JIT"}
+    out = subprocess.run([sys.executable, "-c", DASK_SCRIPT], env=env, capture_output=True,
+                         text=True, timeout=300, check=True)
+    seen = {line.split()[0]: tuple(map(int, line.split()[1:]))
+            for line in out.stdout.splitlines()}
+    assert seen["train-multipred"] == (8, 8)  # no JMVAE: the mode is left alone
+    assert seen["train-jmvae-zero"] == (8, 0)  # switched on in the task's own thread

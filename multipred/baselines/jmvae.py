@@ -67,12 +67,14 @@ def flush_subnormals():
     paper-profile run (physical suite, MultiPredNet trained in the same process first): while
     JMVAE-zero trained, the OpenMP worker thread that Numba had started for MultiPredNet had
     neither FTZ nor DAZ set and had met subnormal operands (gdb: MXCSR 0x1fb2, the main thread
-    0x9ff2), and the epochs took 9 s on 1270 samples, about twice the rate per sample of a run
+    0x9ff2), and the epochs took 9 s on 1270 samples, about twice the time per sample of a run
     whose JMVAE trained in a fresh process. Results could then also depend on which thread
     computed what. ``multipred reproduce`` calls this before its first stage whenever a JMVAE is
-    in the run. Needs torch (the ``jmvae`` extra).
+    in the run, and the Dask engine calls it in the worker thread before every JMVAE stage (a
+    worker's executor thread may be newer than the first JMVAE stage it ran). Needs torch (the
+    ``jmvae`` extra).
     """
-    _torch()
+    _torch().set_flush_denormal(True)  # this thread (the first _torch() call did it once)
 
 
 @contextmanager

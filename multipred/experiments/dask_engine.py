@@ -40,6 +40,12 @@ def _distributed():
 
 
 def _task(stage: Stage, key: str, names: list, upstream_keys: dict, *upstream: StageResult):
+    if str(stage.params.get("model", "")).startswith("jmvae"):
+        # the mode is per thread; a worker runs tasks in its own executor thread, so switch it
+        # on here rather than trust the thread to have inherited it (runner.prepare_threads)
+        from multipred.baselines.jmvae import flush_subnormals
+
+        flush_subnormals()
     return execute_stage(stage, key, {n: r.path for n, r in zip(names, upstream)}, upstream_keys)
 
 

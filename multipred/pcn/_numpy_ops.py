@@ -31,11 +31,11 @@ def act_error(a, t, leak, e, dd, sse):
     """
     pos = a > 0
     p = np.where(pos, a, leak * a)
-    if e is None:
-        e = np.empty_like(dd)
-    e[...] = t - p
-    dd[...] = np.where(pos, e, leak * e)
-    sse[...] = np.einsum("ij,ij->i", e, e, dtype=np.float64)
+    err = t - p
+    if e is not None:
+        e[...] = err
+    dd[...] = np.where(pos, err, leak * err)
+    sse[...] = np.einsum("ij,ij->i", err, err, dtype=np.float64)
 
 
 def update_causes(c, lr, back, e_above):
