@@ -41,6 +41,8 @@ def test_take_rows_equals_fancy_indexing():
         assert np.array_equal(got, a[rows]) and _memory.is_aligned(got)
     with pytest.raises(IndexError):
         _memory.take_rows(a, np.array([12]))
+    with pytest.raises(IndexError, match="does not match the 12 rows"):
+        _memory.take_rows(a, np.ones(11, bool))
 
 
 def test_model_weights_workspace_and_state_are_aligned(tmp_path):

@@ -53,6 +53,9 @@ def take_rows(a: np.ndarray, rows) -> np.ndarray:
     """``a[rows]`` (indices or a boolean mask along the first axis), aligned as :func:`empty`."""
     rows = np.asarray(rows)
     if rows.dtype == bool:
+        if rows.shape != a.shape[:1]:
+            raise IndexError(f"boolean mask of shape {rows.shape} does not match the "
+                             f"{a.shape[0]} rows")
         rows = np.flatnonzero(rows)
     out = empty((rows.shape[0],) + a.shape[1:], a.dtype)
     np.take(a, rows, axis=0, out=out)
