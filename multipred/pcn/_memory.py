@@ -13,7 +13,7 @@ are 675 cache lines).
 Alignment never changes a result: the kernels compute the same sums in the same order whatever
 the address (tested); it only changes their speed. Arrays a user passes in (weights assigned
 to ``net.weights``, data) are used where they are, and cost the split accesses when unaligned.
-Measured in docs/pcn.md ("Cache-line alignment").
+Measured in docs/pcn.md ("Fourth idle run: cache-line alignment and the multiply-add ceiling").
 """
 
 from __future__ import annotations

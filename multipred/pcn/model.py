@@ -236,12 +236,6 @@ class MultiPredNet:
             W = _memory.copy(W, self._dtype)
         return W
 
-    def _new_state(self, B):
-        v = self._dtype.type(self.cause_init)
-        c = {m: [_memory.full((B, s), v, self._dtype) for s in sizes]
-             for m, sizes in self.modalities.items()}
-        return State(c, _memory.full((B, self.latent), v, self._dtype))
-
     # ------------------------------------------------------------------ training
     def fit(self, data, epochs=200, batch_size=10, inference_steps=20, shuffle=True,
             progress=True, reset_causes=False):
@@ -297,12 +291,12 @@ class MultiPredNet:
         X = {m: np.ascontiguousarray(a) for m, a in X.items()}
         self._checked_weights()
         n = n_samples(X)
+        engine = Engine(self)
         if self._train is None or reset_causes or self._train.z.shape[0] != n:
             if self._train is not None and not reset_causes:
                 log.info("fit: %d samples instead of %d; training causes restart at %g",
                          n, self._train.z.shape[0], self.cause_init)
-            self._train = self._new_state(n)
-        engine = Engine(self)
+            self._train = engine.new_state(n)
         B = min(batch_size, n)
         bar = _progress_bar(range(epochs), enable=progress, desc="MultiPredNet fit",
                             unit="epoch")
@@ -583,12 +577,12 @@ class MultiPredNet:
         for checks: the cause gradients of :meth:`fit` are the derivatives of this energy.
         """
         X, _present, n = self._prepare(data)
+        engine = Engine(self, backend="numpy")
         if causes is None:
-            st = self._new_state(n)
+            st = engine.new_state(n)
         else:
             st = State({m: [np.asarray(c, self._dtype) for c in causes["causes"][m]]
                          for m in self.modalities}, np.asarray(causes["latent"], self._dtype))
-        engine = Engine(self, backend="numpy")
         ws = engine.workspace(n)
         engine.errors(st, X, ws, False)
         total = 0.0
