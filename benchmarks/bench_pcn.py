@@ -370,8 +370,8 @@ def fma_peaks():
     for lanes in (8, 16):
         try:
             out[32 * lanes] = fma_peak(lanes, os.cpu_count())
-        except Exception:  # no AVX-512, or LLVM cannot target this CPU
-            pass
+        except (RuntimeError, OSError, ValueError) as exc:  # LLVM cannot target this CPU
+            print(f"  (FMA peak at {32 * lanes} bits not measured: {exc})")
     return out
 
 

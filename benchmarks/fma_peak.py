@@ -111,7 +111,7 @@ def main():
         try:
             one = fma_peak(lanes, 1)
             allc = fma_peak(lanes, cores)
-        except Exception as exc:  # e.g. no AVX-512: LLVM splits or the CPU faults
+        except (RuntimeError, OSError, ValueError) as exc:  # LLVM cannot target this CPU
             print(f"{name}: not measured ({type(exc).__name__}: {exc})")
             continue
         print(f"float32 FMA peak, {name}: {one:.1f} GFLOP/s on one core, {allc:.1f} on "

@@ -55,7 +55,7 @@ def test_interrupted_train_resumes_exactly(setup, tmp_path, monkeypatch):
     out = tmp_path / "out"
     with pytest.raises(KeyboardInterrupt):
         single.train_model("multipred", setup, out)
-    (ckpt,) = (out / "checkpoints").glob("*/checkpoint.npz")
+    (_ckpt,) = (out / "checkpoints").glob("*/checkpoint.npz")
     monkeypatch.setattr(MultiPredNet, "fit", real_fit)
     calls = []
     monkeypatch.setattr(MultiPredNet, "fit",
