@@ -21,6 +21,7 @@ COMMANDS: dict[str, str] = {
     "train": "multipred.experiments.cmd_train",
     "evaluate": "multipred.experiments.cmd_evaluate",
     "reproduce": "multipred.experiments.cmd_reproduce",
+    "combine": "multipred.experiments.cmd_combine",
     "export": "multipred.cmd_export",
     "localise": "multipred.cmd_localise",
 }

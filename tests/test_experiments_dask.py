@@ -100,3 +100,36 @@ def test_dask_with_a_killed_worker_gives_the_serial_numbers(serial, tmp_path, mo
     assert _numbers(got["across_seeds"]) == _numbers(ref["across_seeds"])
     # nothing half-done is left behind: every stage folder has its record
     assert not list((dist / "seed-1" / "stages").glob(".*.partial"))
+
+
+@pytest.mark.slow
+def test_runs_made_separately_combine_into_the_report_over_seeds(serial, tmp_path):
+    from multipred.cli import main
+    from multipred.experiments.combine import combine_runs
+
+    out, _ = serial
+    ref = json.loads((out / "metrics.json").read_text())
+    # the two seed folders as if computed on two machines: copied, without their stage caches
+    two = tmp_path / "two"
+    m = combine_runs(two, [out / "seed-1", out / "seed-0"], command="test")
+    assert m["seeds"] == SEEDS
+    assert _numbers(m["across_seeds"]) == _numbers(ref["across_seeds"])
+    assert _numbers(m["per_seed"]) == _numbers(ref["per_seed"])
+    assert (two / "seed-1" / "report.md").read_text() == (out / "seed-1" / "report.md").read_text()
+    assert (two / "seed-1" / "figures").is_dir() and not (two / "seed-1" / "stages").exists()
+    claims = [ln for ln in (out / "report.md").read_text().splitlines() if ln.startswith("| ")]
+    assert claims == [ln for ln in (two / "report.md").read_text().splitlines()
+                      if ln.startswith("| ")]
+    assert (two / "figures" / "claims_over_seeds.png").stat().st_size > 1000
+    # a third seed computed later joins the run over seeds, linked rather than copied
+    single = reproduce("sim", TINY, tmp_path / "s2", seeds=[2], quiet=True)
+    three = tmp_path / "three"
+    assert main(["combine", str(out), str(tmp_path / "s2"), "--out", str(three), "--link"]) == 0
+    got = json.loads((three / "metrics.json").read_text())
+    assert got["seeds"] == [0, 1, 2] and (three / "seed-2").is_symlink()
+    assert (three / "seed-2" / "stages").is_dir()  # the link reaches the run itself
+    assert _numbers(got["per_seed"]["2"]) == _numbers(single.metrics)
+    vals = got["across_seeds"]["models"]["multipred"]["rsa/both/all_sets/mean_rho"]["values"]
+    assert vals[:2] == ref["across_seeds"]["models"]["multipred"]["rsa/both/all_sets/mean_rho"][
+        "values"] and len(vals) == 3
+    assert got["run"]["command"].startswith("multipred combine ")

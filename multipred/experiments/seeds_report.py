@@ -44,6 +44,51 @@ def _margin_text(margins: dict) -> str:
     return "; ".join(parts) or "-"
 
 
+def _provenance_lines(m: dict) -> list:
+    """Each seed's commit and command when the seeds were not computed by one run (e.g.
+    combined by ``multipred combine``)."""
+    per = {s: v.get("run", {}) for s, v in m.get("per_seed", {}).items()}
+    if len({(r.get("commit"), r.get("command"), r.get("machine")) for r in per.values()}) <= 1:
+        return []
+    lines = ["- the seeds were computed separately:"]
+    for s, r in per.items():
+        lines.append(f"  - seed {s}: commit `{r.get('commit')}` on {r.get('machine')}, "
+                     f"`{r.get('command')}`")
+    return lines + [""]
+
+
+def _stage_time_lines(m: dict) -> list:
+    """A table of every stage's compute time in each seed (the time it took when computed,
+    also for a stage this run reused from its cache)."""
+    per = m.get("per_seed", {})
+    if not per or not any(v.get("stages") for v in per.values()):
+        return []
+    seeds = list(per)
+    names = list(dict.fromkeys(k for v in per.values() for k in v.get("stages", {})))
+    lines = ["", "## Stage times per seed", "",
+             ("Seconds each stage took when it was computed (for a stage resumed from a "
+              "checkpoint, the last attempt, with all attempts in brackets)."), "",
+             "| stage | " + " | ".join(f"seed {s}" for s in seeds) + " |",
+             "|---|" + "---|" * len(seeds)]
+
+    def cell(st):
+        if not st:
+            return "-"
+        text = f"{st['seconds']:.1f}"
+        if st.get("train_seconds_all_attempts") is not None:
+            text += f" ({st['train_seconds_all_attempts']:.1f})"
+        return text
+
+    for k in names:
+        lines.append(f"| {k} | " + " | ".join(cell(per[s].get("stages", {}).get(k))
+                                               for s in seeds) + " |")
+    totals = [sum(st.get("train_seconds_all_attempts", st["seconds"])
+                  for st in per[s].get("stages", {}).values()) for s in seeds]
+    lines.append("| all stages, all attempts | " + " | ".join(f"{t:.1f}" for t in totals)
+                 + " |")
+    return lines
+
+
 def render_seeds_markdown(m: dict, figures: list) -> str:
     """The text of the over-seeds ``report.md``."""
     run, seeds, acr = m["run"], m["seeds"], m["across_seeds"]
@@ -56,6 +101,7 @@ def render_seeds_markdown(m: dict, figures: list) -> str:
               + ", ".join(str(s) for s in seeds) + " (data and model seeds follow the seed)",
               "- each seed's complete run: "
               + ", ".join(f"[seed-{s}](seed-{s}/report.md)" for s in seeds), ""]
+    lines += _provenance_lines(m)
     if m.get("total_seconds") is not None:
         lines += [f"- wall time of this run: {m['total_seconds']:.1f} s", ""]
     lines += [("Every number below is given over seeds as mean ± standard deviation [95 % "
@@ -97,6 +143,7 @@ def render_seeds_markdown(m: dict, figures: list) -> str:
             a = acr["models"][name]
             lines.append(f"| {LABELS.get(name, name)} | {fmt_across(a.get('roc_2_3/auc'))} | "
                          f"{fmt_across(a.get('viewcells/loop_closure_quality'), pct=True)} |")
+    lines += _stage_time_lines(m)
     if figures:
         lines += ["", "## Figures", ""]
         for fname, caption in figures:
