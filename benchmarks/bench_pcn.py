@@ -320,6 +320,7 @@ def main(argv=None):
                 / np.max(np.abs(chk.W[m][0] - net0.weights[m][0]))) for m in DIMS)
     print(f"  check: plain vs Numba weights after the epoch differ by {d:.1e} of the update")
     fused_pass(np, nets["numba"], step_ms, fma, rounds)
+    sustained(np, MultiPredNet, make_synthetic, rate["numba"], quick)
 
     # ---- inference: three drop-out conditions, fixed iterations (tol=0)
     conds = [("visual", "tactile"), ("visual",), ("tactile",)]
@@ -356,6 +357,27 @@ def main(argv=None):
           f"{7200 * 500 * 4 * sizes / peak / 1e9:.0f} s")
     eval_shape(np, net, data, sizes, peak, quick, rounds)
     return 0
+
+
+def sustained(np, MultiPredNet, make_synthetic, best_rate, quick):
+    """Training as ``multipred reproduce`` runs it: shuffled epochs over a training set of the
+    physical suite's size (1270 samples), each epoch timed, beside the best-of-rounds figure
+    above (a short epoch of 100 samples in order, the best of the rounds)."""
+    n = 60 if quick else 1270
+    epochs = 1 if quick else 3
+    data = make_synthetic(n, dims=DIMS, seed=1)[0]
+    data = {m: np.ascontiguousarray(a, dtype=np.float32) for m, a in data.items()}
+    net = MultiPredNet(**PAPER, seed=0).initialize(DIMS)
+    net.fit({m: a[:BATCH] for m, a in data.items()}, epochs=1, progress=False)  # compile
+    rates = []
+    for _ in range(epochs):
+        t0 = time.perf_counter()
+        net.fit(data, epochs=1, shuffle=True, progress=False)
+        rates.append(n / (time.perf_counter() - t0))
+    print(f"  sustained, as in a reproduction: {epochs} shuffled epoch(s) of {n} samples "
+          f"({load()}): " + ", ".join(f"{r:.1f}" for r in rates) + " samples/s; median "
+          f"{float(np.median(rates)):.1f} = {float(np.median(rates)) / best_rate:.0%} of the "
+          "best-of-rounds figure")
 
 
 def fma_peaks():
