@@ -28,8 +28,10 @@ def run(args) -> int:
 
     command = shlex.join(["multipred", *getattr(args, "_argv", ["combine"])])
     m = combine_runs(args.out, args.runs, link=args.link, command=command)
-    verdicts = [c["verdict"] for c in m["across_seeds"]["claims"].values()]
-    print(f"seeds {m['seeds']}: {verdicts.count('reproduced')} of {len(verdicts)} claims "
-          f"reproduced in every seed, {verdicts.count('mixed')} mixed")
+    verdicts = [c["verdict"] for c in m["across_seeds"]["claims"].values()
+                if c["verdict"] != "not tested"]
+    print(f"seeds {m['seeds']}: of {len(verdicts)} tested claims {verdicts.count('reproduced')} "
+          f"reproduced in every seed, {verdicts.count('mixed')} mixed, "
+          f"{verdicts.count('not reproduced')} not reproduced in any")
     print(f"report over seeds: {args.out}/report.md")
     return 0
