@@ -162,3 +162,19 @@ def test_cli_passes_seeds_and_workers(monkeypatch, tmp_path):
                  str(tmp_path), "--quiet"]) == 0
     assert seen["seeds"] == [0, 1, 2] and seen["workers"] == 2 and seen["scheduler"] is None
     assert main(["reproduce", "--workers", "0", "--out", str(tmp_path), "--quiet"]) == 2
+
+
+def test_over_seeds_figures_name_each_seeds_marker():
+    pytest.importorskip("matplotlib")
+    from multipred.experiments.seeds_figures import SEED_MARKERS, claims_figure, rsa_figure
+
+    good = _paperlike()
+    seeds = [3, 5, 8]
+    m = {"seeds": seeds,
+         "across_seeds": across_seeds({s: _seed_metrics(good) for s in seeds})}
+    for make in (claims_figure, rsa_figure):
+        fig, caption = make(m)
+        (legend,) = fig.legends
+        assert [t.get_text() for t in legend.get_texts()] == ["seed 3", "seed 5", "seed 8"]
+        assert [h.get_marker() for h in legend.legend_handles] == list(SEED_MARKERS[:3])
+        assert "as in the legend" in caption

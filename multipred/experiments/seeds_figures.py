@@ -25,6 +25,16 @@ def _points(ax, y: float, a: dict, colour="k"):
         ax.plot([a["mean"]] * 2, [y - 0.25, y + 0.25], "-", color=colour, lw=2)
 
 
+def _seed_legend(fig, seeds) -> None:
+    """Which marker is which seed, above the panels."""
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], ls="none", marker=SEED_MARKERS[i % len(SEED_MARKERS)], color="k",
+                      mfc="none", ms=5, label=f"seed {s}") for i, s in enumerate(seeds)]
+    fig.legend(handles=handles, loc="outside upper center", ncol=len(handles), fontsize=8,
+               frameon=False)
+
+
 def claims_figure(m: dict):
     """One panel per tested claim: its margins per seed (positive: the claim holds)."""
     claims = {k: c for k, c in m["across_seeds"]["claims"].items()
@@ -47,10 +57,11 @@ def claims_figure(m: dict):
         ax.set_title(f"{key}: {c['verdict']} ({c['held_in']} of {c['of']})", fontsize=9)
     for ax in axes[len(claims):]:
         ax.set_visible(False)
+    _seed_legend(fig, m["seeds"])
     seeds = ", ".join(str(s) for s in m["seeds"])
-    return fig, (f"Each claim's margins over seeds {seeds} (markers: one per seed; bar: mean; "
-                 "thick line: 95 % interval of the mean; right of the dashed line the claim "
-                 "holds)")
+    return fig, (f"Each claim's margins over seeds {seeds} (markers: one per seed, as in the "
+                 "legend; bar: mean; thick line: 95 % interval of the mean; right of the dashed "
+                 "line the claim holds)")
 
 
 def rsa_figure(m: dict):
@@ -76,5 +87,7 @@ def rsa_figure(m: dict):
         ax.tick_params(axis="x", labelsize=8)
     axes[0].set_yticks(range(len(labels)), labels, fontsize=8)
     axes[0].invert_yaxis()
+    _seed_legend(fig, m["seeds"])
     return fig, ("Mean rho of every model and condition over seeds, per-set RDMs and one RDM "
-                 "over all test samples (markers: one per seed; bar: mean; line: 95 % interval)")
+                 "over all test samples (markers: one per seed, as in the legend; bar: mean; line: "
+                 "95 % interval)")
