@@ -51,21 +51,21 @@ def seeds_of(run: str | Path) -> dict:
     return {int(m["run"]["seed"]): (run, m)}
 
 
-def _first_difference(a, b, path: str):
-    """The dotted path of the first place where ``a`` and ``b`` differ (``None``: equal)."""
+def _first_difference(a, b, path=()):
+    """The keys leading to the first place where ``a`` and ``b`` differ (``None``: equal)."""
     if isinstance(a, dict) and isinstance(b, dict):
-        for k in list(dict.fromkeys([*a, *b])):
+        for k in dict.fromkeys([*a, *b]):
             if k not in a or k not in b:
-                return f"{path}.{k}"
-            d = _first_difference(a[k], b[k], f"{path}.{k}")
+                return (*path, k)
+            d = _first_difference(a[k], b[k], (*path, k))
             if d is not None:
                 return d
         return None
     return None if a == b else path
 
 
-def _get(d: dict, dotted: str):
-    for k in dotted.split(".")[1:]:
+def _get(d, keys):
+    for k in keys:
         d = d.get(k, "(absent)") if isinstance(d, dict) else "(absent)"
     return d
 
@@ -81,13 +81,13 @@ def check_compatible(seeds: dict) -> None:
     s0, (f0, m0) = items[0]
     ref = _signature(m0)
     for s, (f, m) in items[1:]:
-        diff = _first_difference({"x": ref}, {"x": _signature(m)}, "")
+        sig = _signature(m)
+        diff = _first_difference(ref, sig)
         if diff is not None:
-            key = diff[len(".x."):]
             raise ValueError(
-                f"seed {s} ({f}) is not the same experiment as seed {s0} ({f0}): {key} is "
-                f"{_get({'x': _signature(m)}, diff)!r} there and {_get({'x': ref}, diff)!r} "
-                f"in seed {s0}")
+                f"seed {s} ({f}) is not the same experiment as seed {s0} ({f0}): "
+                f"{'.'.join(map(str, diff))} is {_get(sig, diff)!r} there and "
+                f"{_get(ref, diff)!r} in seed {s0}")
 
 
 def _check_place(src: Path, dest: Path) -> None:
@@ -99,8 +99,8 @@ def _check_place(src: Path, dest: Path) -> None:
 
 
 def _place(src: Path, dest: Path, link: bool) -> None:
-    """Put seed folder ``src`` at ``dest`` (a copy without ``stages/``, or a relative link)."""
-    _check_place(src, dest)
+    """Put seed folder ``src`` at ``dest`` (a copy without ``stages/``, or a relative link);
+    :func:`_check_place` has passed for it."""
     if dest.resolve() == src.resolve():
         return
     if dest.is_symlink():
