@@ -4,8 +4,8 @@ NumPy's allocator gives large arrays the alignment of ``malloc``, which on glibc
 past a page boundary for anything ``mmap`` serves (a few hundred kB and up). A row-major float32
 array whose start sits 16 bytes into a 64-byte cache line makes every other 32-byte vector load
 or store of a row cross two cache lines, and such split accesses cost the load/store units
-about twice as much. The fused kernels' inner loops are made of exactly such accesses (4 loads of
-``W`` and 5 loads and stores of the partial sums per 20 multiply-adds), so the model allocates
+about twice as much. The fused kernels' inner loops are made of exactly such accesses (8 loads of
+``W`` and 5 loads and stores of the partial sums per 40 multiply-adds), so the model allocates
 its weights, workspaces and cached predictions here, starting on a 64-byte boundary. Rows of a
 matrix stay aligned when the row length in bytes is a multiple of 64 (the paper's 10800 floats
 are 675 cache lines).
