@@ -25,6 +25,8 @@ result does not depend on the number of threads.
 the next minibatch, ``a' = c_next @ W`` (the updated block is still in cache), and
 ``forward_rows`` is step 3 alone (``a = c @ W`` without a transposed copy of ``W``).
 Plain-NumPy twins are in ``_numpy_ops``; ``fastmath`` as in ``_kernels`` (no no-NaN/no-inf).
+The tiles were chosen by paired timings against the earlier ones (docs/pcn.md, "Fifth run");
+``benchmarks/ab_fused.py`` repeats such a comparison against any git revision.
 """
 
 from __future__ import annotations
