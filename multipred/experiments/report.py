@@ -6,6 +6,7 @@ Every number in ``report.md`` is rendered from the ``metrics`` dict that is writ
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import platform
@@ -25,8 +26,14 @@ from multipred.experiments.report_rsa import COND_LABEL, paper_fit, reading_note
 log = logging.getLogger(__name__)
 
 
+@functools.cache
 def git_commit() -> str | None:
-    """The commit of the multipred checkout in use, if it is a git checkout."""
+    """The commit of the multipred checkout in use, if it is a git checkout.
+
+    Read once per process and remembered: the code a process runs is what it imported when it
+    started, so a checkout that moves on while a long run computes must not change what the
+    run's report names (``reproduce`` reads it when it starts).
+    """
     root = Path(multipred.__file__).resolve().parent.parent
     try:
         out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], check=False,
