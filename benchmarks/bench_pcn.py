@@ -319,7 +319,7 @@ def main(argv=None):
     d = max(float(np.max(np.abs(ref.weights[m][0] - chk.W[m][0]))
                 / np.max(np.abs(chk.W[m][0] - net0.weights[m][0]))) for m in DIMS)
     print(f"  check: plain vs Numba weights after the epoch differ by {d:.1e} of the update")
-    fused_pass(np, nets["numba"], step_ms, fma, rounds)
+    fused_pass(np, nets["numba"], step_ms, fma, rounds, rate["numba"])
     sustained(np, MultiPredNet, make_synthetic, rate["numba"], quick)
 
     # ---- inference: three drop-out conditions, fixed iterations (tol=0)
@@ -397,11 +397,18 @@ def fma_peaks():
     return out
 
 
-def fused_pass(np, net, step_ms, fma, rounds):
+def fused_pass(np, net, step_ms, fma, rounds, rate):
     """The visual layer's fused cause pass alone at minibatch 10: its rate against the FMA
-    peaks, and its share of a training cause update."""
+    peaks, its share of a training cause update, and its traffic twin (the same loads and
+    stores with about half the arithmetic, ``benchmarks/traffic_bound.py``), which bounds it
+    from the memory side; from these, the training rate the two bounds would allow."""
     from multipred.pcn import _fused_kernels, _memory
 
+    try:
+        from traffic_bound import traffic_bytes, twin_module
+    except ImportError:  # run from another folder: benchmarks/ not on the path
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        from traffic_bound import traffic_bytes, twin_module
     W = net.weights["visual"][0]
     K, J = W.shape
     rng = np.random.default_rng(2)
@@ -412,18 +419,37 @@ def fused_pass(np, net, step_ms, fma, rounds):
     a = _memory.empty((BATCH, J), np.float32)
     parts = _memory.empty((_fused_kernels.CHUNKS, BATCH, J), np.float32)
     lr = np.float32(0)  # causes stay put, so every call does the same work
+    traffic = twin_module()
+    traffic(W, dd, c, lr, e_above, back, a, parts)  # compile
 
-    def passes():
-        for _ in range(20):
-            _fused_kernels.cause_pass(W, dd, c, lr, e_above, back, a, parts)
+    def passes(fn):
+        def run():
+            for _ in range(20):
+                fn(W, dd, c, lr, e_above, back, a, parts)
+        return run
 
-    t = best_of({"p": passes}, rounds)["p"] / 20
-    gf = 4 * BATCH * W.size / t / 1e9
+    t = best_of({"p": passes(_fused_kernels.cause_pass), "t": passes(traffic)},
+                max(rounds, 5))
+    t_pass, t_twin = t["p"] / 20, t["t"] / 20
+    flop = 4 * BATCH * W.size
+    gf = flop / t_pass / 1e9
     peaks = ", ".join(f"{gf / v:.0%} of the {w}-bit" for w, v in sorted(fma.items()))
     print(f"  the visual layer's fused cause pass alone (back-projection, move, next prediction; "
-          f"{K} x {J} at minibatch {BATCH}): {t * 1e3:.2f} ms, {gf:.0f} GFLOP/s"
+          f"{K} x {J} at minibatch {BATCH}): {t_pass * 1e3:.2f} ms, {gf:.0f} GFLOP/s"
           + (f" ({peaks} FMA peak)" if fma else "")
-          + f", {t * 1e3 / step_ms:.0%} of a cause update")
+          + f", {t_pass * 1e3 / step_ms:.0%} of a cause update")
+    nbytes = traffic_bytes(BATCH, K, J, _fused_kernels.ROWS)
+    t_arith = flop / (fma[256] * 1e9) if 256 in fma else 0.0
+    print(f"    its traffic twin (the same {nbytes / 1e6:.0f} MB of loads and stores between L2 "
+          f"and the core, about half the arithmetic): {t_twin * 1e3:.2f} ms "
+          f"({nbytes / t_twin / 1e9:.0f} GB/s); the pass is {t_pass / t_twin:.2f}x it"
+          + (f"; its arithmetic at the 256-bit ceiling: {t_arith * 1e3:.2f} ms" if t_arith
+             else ""))
+    t_mb = BATCH / rate
+    bound = max(t_twin, t_arith)
+    at_bound = BATCH / (t_mb - STEPS * (t_pass - bound))
+    print(f"    training with this pass at max(traffic twin, arithmetic) and everything else as "
+          f"measured: {at_bound:.0f} samples/s (measured {rate:.1f}; {at_bound / rate:.2f}x)")
 
 
 def eval_shape(np, net, data, sizes, peak, quick, rounds):

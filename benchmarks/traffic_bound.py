@@ -1,0 +1,220 @@
+"""What bounds the fused cause pass: its memory traffic, timed by a twin with the arithmetic cut.
+
+``_fused_kernels.cause_pass`` at the paper's visual shape (1000 x 10800, minibatch 10) runs at
+about 60-75 % of the 256-bit multiply-add ceiling (docs/pcn.md), and 512-bit vectors, a
+second chain per element and prefetching did not make it faster. That is what a pass bound by
+moving data between L2 and the core looks like, and this script measures it directly: a
+*traffic twin* of ``cause_pass`` makes exactly the same loads and stores of ``W``, ``dd``,
+``c`` and the partial sums, in the same order, blocks, tiles and threads, but replaces each
+tile's multiply-adds by fewer additions (the dot-product tile: 9 additions per 9 vector
+loads, one per stream, instead of 20 multiply-adds; the accumulation tile: 9 additions per 13
+loads and 5 stores instead of 40). Its time is therefore what this access pattern costs on this machine
+with the arithmetic mostly out of the way: if the real pass takes about as long, the traffic,
+not the arithmetic, is the bound.
+
+Printed, with the two timed alternately call by call in one process (median of the paired
+ratios, as ``ab_fused.py`` does, because the machine's speed moves between processes):
+
+- the real pass and its twin (best and median ms), the ratio real / twin;
+- the bytes the tiles move between L2 and the core per pass (a count from the tiling, below),
+  and the bandwidth the twin reaches with them;
+- the same pass's arithmetic at the 256-bit multiply-add ceiling (``--fma-peak`` GFLOP/s,
+  from ``benchmarks/fma_peak.py``), the other bound.
+
+Usage: ``python benchmarks/traffic_bound.py [--batch 10 1 16] [--pairs 200] [--threads N]
+[--fma-peak 216]``. Stop other jobs on the machine first (or ``kill -STOP`` them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+
+
+def parse(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--batch", type=int, nargs="+", default=[10], help="minibatch sizes (10)")
+    p.add_argument("--pairs", type=int, default=200, help="paired calls per batch size (200)")
+    p.add_argument("--threads", type=int, default=None, help="Numba threads (all)")
+    p.add_argument("--fma-peak", type=float, default=None,
+                   help="256-bit multiply-add ceiling in GFLOP/s (default: measure it with "
+                        "benchmarks/fma_peak.py's kernel)")
+    return p.parse_args(argv)
+
+
+def traffic_bytes(B: int, K: int, J: int, rows: int = 8) -> int:
+    """Bytes the tiles of ``cause_pass`` move between L2 and the core in one pass.
+
+    Per block of ``rows`` rows of ``W`` and per group of up to 5 samples: the dot-product
+    tiles (5 samples x 4 rows) read the group's rows of ``dd`` once per 4 rows of ``W`` and the
+    block's rows once; the accumulation tile (8 rows x 5 samples) reads the block's rows once
+    and reads and writes the group's partial sums once. float32, whole rows of ``J``.
+    """
+    groups = -(-B // 5)
+    row = 4 * J
+    dots = sum(min(5, B - 5 * g) * (rows // 4) + rows for g in range(groups)) * row
+    accum = sum(rows + 2 * min(5, B - 5 * g) for g in range(groups)) * row
+    return (K // rows) * (dots + accum)
+
+
+def twin_module():
+    """The traffic twin of ``cause_pass``, compiled here (not part of the package)."""
+    import numpy as np
+    from numba import njit, prange
+
+    from multipred.pcn._fused_kernels import ROWS, _chunk, _sum_parts
+    from multipred.pcn._kernels import FASTMATH
+
+    if ROWS != 8:
+        raise RuntimeError(f"the traffic twin mirrors the fused kernels' blocks of 8 rows; they "
+                           f"now use ROWS = {ROWS}: update benchmarks/traffic_bound.py")
+
+    @njit(fastmath=FASTMATH, boundscheck=False, inline="always")
+    def dots5x4(A, M, out, b, k):
+        # one addition per load, into one accumulator per stream: no chain of additions
+        # longer than the real tile's (one multiply-add per accumulator and vector)
+        zero = np.zeros(1, dtype=out.dtype)[0]
+        a0, a1, a2, a3, a4 = A[b], A[b + 1], A[b + 2], A[b + 3], A[b + 4]
+        m0, m1, m2, m3 = M[k], M[k + 1], M[k + 2], M[k + 3]
+        s0 = s1 = s2 = s3 = s4 = t0 = t1 = t2 = t3 = zero
+        for j in range(A.shape[1]):
+            s0 += a0[j]
+            s1 += a1[j]
+            s2 += a2[j]
+            s3 += a3[j]
+            s4 += a4[j]
+            t0 += m0[j]
+            t1 += m1[j]
+            t2 += m2[j]
+            t3 += m3[j]
+        out[b, k], out[b + 1, k + 1], out[b + 2, k + 2], out[b + 3, k + 3] = s0, s1, s2, s3
+        out[b + 4, k] = s4
+        out[b, k + 1], out[b, k + 2], out[b, k + 3], out[b + 1, k] = t0, t1, t2, t3
+
+    @njit(fastmath=FASTMATH, boundscheck=False, inline="always")
+    def dots1(A, M, out, b, k):
+        zero = np.zeros(1, dtype=out.dtype)[0]
+        a0, m0 = A[b], M[k]
+        s = zero
+        for j in range(A.shape[1]):
+            s += a0[j] + m0[j]
+        out[b, k] = s
+
+    @njit(fastmath=FASTMATH, boundscheck=False, inline="always")
+    def dots_rows(A, M, out, k0, k1):
+        B = A.shape[0]
+        B5 = (B // 5) * 5
+        for b in range(0, B5, 5):
+            for k in range(k0, k1, 4):
+                dots5x4(A, M, out, b, k)
+        for b in range(B5, B):  # leftovers: one read of A and M per row, as _dot1x4 / _dot1x1
+            for k in range(k0, k1):
+                dots1(A, M, out, b, k)
+
+    @njit(fastmath=FASTMATH, boundscheck=False, inline="always")
+    def axpy8(C, W, k, part, s0, s1):
+        J = W.shape[1]
+        w0, w1, w2, w3 = W[k], W[k + 1], W[k + 2], W[k + 3]
+        w4, w5, w6, w7 = W[k + 4], W[k + 5], W[k + 6], W[k + 7]
+        if s1 - s0 == 5:
+            p0, p1, p2, p3, p4 = part[s0], part[s0 + 1], part[s0 + 2], part[s0 + 3], part[s0 + 4]
+            for j in range(J):
+                x0 = w0[j]
+                p0[j] += x0 + w1[j]
+                p1[j] += w2[j] + w3[j]
+                p2[j] += w4[j] + w5[j]
+                p3[j] += w6[j] + w7[j]
+                p4[j] += x0
+        else:
+            for b in range(s0, s1):
+                pb = part[b]
+                for j in range(J):
+                    pb[j] += ((w0[j] + w1[j]) + (w2[j] + w3[j])) + \
+                        ((w4[j] + w5[j]) + (w6[j] + w7[j]))
+
+    @njit(fastmath=FASTMATH, parallel=True, boundscheck=False)
+    def cause_pass_traffic(W, dd, c, lr, e_above, back, a_next, parts):
+        K = W.shape[0]
+        two = 2.0
+        n_chunks = parts.shape[0]
+        for ch in prange(n_chunks):
+            part = parts[ch]
+            part[:, :] = 0
+            r0, r1 = _chunk(K, ch, n_chunks)
+            for k0 in range(r0, r1, ROWS):
+                k1 = min(r1, k0 + ROWS)
+                dots_rows(dd, W, back, k0, k1)
+                for b in range(c.shape[0]):
+                    for k in range(k0, k1):
+                        c[b, k] -= lr * (two * e_above[b, k] - two * back[b, k])
+                for b in range(0, c.shape[0], 5):
+                    axpy8(c, W, k0, part, b, min(c.shape[0], b + 5))
+        _sum_parts(parts, a_next)
+
+    return cause_pass_traffic
+
+
+def fma_peak_gflops() -> float:
+    """The 256-bit register-only multiply-add ceiling on all cores (``fma_peak.py``'s kernel)."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import fma_peak
+
+    return fma_peak.fma_peak(8, os.cpu_count())
+
+
+def main(argv=None):
+    args = parse(argv)
+    sys.path.insert(0, ROOT)
+    import numba
+    import numpy as np
+
+    if args.threads:
+        numba.set_num_threads(args.threads)
+    from multipred.pcn import _fused_kernels as fk
+    from multipred.pcn import _memory as mem
+
+    twin = twin_module()
+    peak = args.fma_peak if args.fma_peak else fma_peak_gflops()
+    print(f"cause_pass against its traffic twin: numba threads {numba.get_num_threads()}, load "
+          f"average {os.getloadavg()[0]:.2f}; 256-bit multiply-add ceiling {peak:.0f} GFLOP/s")
+    rng = np.random.default_rng(0)
+    K, J = 1000, 10800
+    W = mem.copy(rng.standard_normal((K, J)).astype(np.float32) * 0.01)
+    for B in args.batch:
+        dd = mem.copy(rng.standard_normal((B, J)).astype(np.float32) * 0.01)
+        c = mem.copy(rng.standard_normal((B, K)).astype(np.float32))
+        above = mem.copy(rng.standard_normal((B, K)).astype(np.float32))
+        back = mem.empty((B, K), np.float32)
+        a = mem.empty((B, J), np.float32)
+        parts = mem.empty((fk.CHUNKS, B, J), np.float32)
+        lr = np.float32(0)  # the causes stay put, so every call does the same work
+        args_ = (W, dd, c, lr, above, back, a, parts)
+        fns = [lambda f=f, args_=args_: f(*args_) for f in (twin, fk.cause_pass)]
+        for f in fns:
+            f()
+        times = ([], [])
+        for i in range(args.pairs):
+            for k in ((0, 1) if i % 2 == 0 else (1, 0)):
+                t = time.perf_counter()
+                fns[k]()
+                times[k].append(time.perf_counter() - t)
+        tw, real = (np.asarray(t) for t in times)
+        nbytes = traffic_bytes(B, K, J)
+        flop = 4.0 * B * K * J
+        print(f"  minibatch {B}: real {real.min() * 1e3:.2f} ms best, {np.median(real) * 1e3:.2f} "
+              f"median; twin {tw.min() * 1e3:.2f} best, {np.median(tw) * 1e3:.2f} median; "
+              f"real / twin {np.median(real / tw):.3f} (median of {real.size} paired ratios)")
+        print(f"    traffic {nbytes / 1e6:.0f} MB per pass between L2 and the core: the twin "
+              f"moves it at {nbytes / np.median(tw) / 1e9:.0f} GB/s, the real pass at "
+              f"{nbytes / np.median(real) / 1e9:.0f} GB/s")
+        print(f"    arithmetic {flop / 1e6:.0f} MFLOP: {flop / peak / 1e6:.2f} ms at the 256-bit "
+              f"ceiling; the real pass reaches {flop / np.median(real) / 1e9:.0f} GFLOP/s "
+              f"({flop / np.median(real) / 1e9 / peak:.0%} of it)")
+
+
+if __name__ == "__main__":
+    main()
