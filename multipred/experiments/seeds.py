@@ -118,14 +118,25 @@ def across_seeds(per_seed: dict) -> dict:
     return out
 
 
+def run_over_seeds(first_run: dict, command: str | None) -> dict:
+    """The ``run`` entry of a report over seeds: the first seed's, without its seed, with the
+    version and commit of the code writing this report (for ``multipred combine`` of seeds
+    computed at other commits, each seed's own stays in ``per_seed``)."""
+    import multipred
+    from multipred.experiments.report import git_commit
+
+    return {**{k: v for k, v in first_run.items() if k != "seed"},
+            "multipred_version": multipred.__version__, "commit": git_commit(),
+            "command": command}
+
+
 def seeds_metrics(per_seed: dict, *, command: str | None = None,
                   total_seconds: float | None = None) -> dict:
     """The dict written to ``DIR/metrics.json`` for a run over several seeds."""
     seeds = list(per_seed)
     first = per_seed[seeds[0]]
     return {"seeds": seeds,
-            "run": {**{k: v for k, v in first["run"].items() if k != "seed"},
-                    "command": command},
+            "run": run_over_seeds(first["run"], command),
             "settings": first["settings"],
             "test_sets": first["test_sets"],
             "paper": first["paper"],

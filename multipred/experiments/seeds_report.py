@@ -97,7 +97,7 @@ def render_seeds_markdown(m: dict, figures: list) -> str:
               f"`{run['profile']}` profile"), ""]
     lines += [f"- command: `{run['command']}`" if run.get("command") else
               "- command: (library call)",
-              f"- multipred {run['multipred_version']}, commit `{run['commit']}`, seeds "
+              f"- written by multipred {run['multipred_version']}, commit `{run['commit']}`; seeds "
               + ", ".join(str(s) for s in seeds) + " (data and model seeds follow the seed)",
               "- each seed's complete run: "
               + ", ".join(f"[seed-{s}](seed-{s}/report.md)" for s in seeds), ""]
