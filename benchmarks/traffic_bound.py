@@ -2,14 +2,16 @@
 
 ``_fused_kernels.cause_pass`` at the paper's visual shape (1000 x 10800, minibatch 10) runs at
 about 60-75 % of the 256-bit multiply-add ceiling (docs/pcn.md), and 512-bit vectors, a
-second chain per element and prefetching did not make it faster. That is what a pass bound by
+second chain per element and prefetching did not make it faster. The twin mirrors the kernels'
+blocks (``ROWS`` = 10) and tiles; it refuses to run if ``ROWS`` changes. That is what a pass bound by
 moving data between L2 and the core looks like, and this script measures it directly: a
 *traffic twin* of ``cause_pass`` makes exactly the same loads and stores of ``W``, ``dd``,
 ``c`` and the partial sums, in the same order, blocks, tiles and threads, but replaces each
-tile's multiply-adds by fewer additions (the dot-product tile: 9 additions per 9 vector
-loads, one per stream, instead of 20 multiply-adds; the accumulation tile: 9 additions per 13
-loads and 5 stores instead of 40). Its time is therefore what this access pattern costs on this machine
-with the arithmetic mostly out of the way: if the real pass takes about as long, the traffic,
+tile's multiply-adds by fewer additions (the dot-product tile, 5 samples x 5 rows: 10
+additions per 10 vector loads, one per stream, instead of 25 multiply-adds; the accumulation
+tile, 5 rows x 5 samples: 7 additions per 10 loads and 5 stores instead of 25). Its time is
+therefore what this access pattern costs on this machine with the arithmetic mostly out of the
+way: if the real pass takes about as long, the traffic,
 not the arithmetic, is the bound.
 
 Printed, with the two timed alternately call by call in one process (median of the paired
@@ -46,19 +48,23 @@ def parse(argv=None):
     return p.parse_args(argv)
 
 
-def traffic_bytes(B: int, K: int, J: int, rows: int = 8) -> int:
+def traffic_bytes(B: int, K: int, J: int, rows: int = 10, tile: int = 5) -> int:
     """Bytes the tiles of ``cause_pass`` move between L2 and the core in one pass.
 
     Per block of ``rows`` rows of ``W`` and per group of up to 5 samples: the dot-product
-    tiles (5 samples x 4 rows) read the group's rows of ``dd`` once per 4 rows of ``W`` and the
-    block's rows once; the accumulation tile (8 rows x 5 samples) reads the block's rows once
-    and reads and writes the group's partial sums once. float32, whole rows of ``J``.
+    tiles (5 samples x ``tile`` rows) read the group's rows of ``dd`` once per ``tile`` rows of
+    ``W`` and the block's rows once; the accumulation tiles (``tile`` rows x 5 samples) read the
+    block's rows once and read and write the group's partial sums once per ``tile`` rows.
+    float32, whole rows of ``J``.
     """
     groups = -(-B // 5)
     row = 4 * J
-    dots = sum(min(5, B - 5 * g) * (rows // 4) + rows for g in range(groups)) * row
-    accum = sum(rows + 2 * min(5, B - 5 * g) for g in range(groups)) * row
-    return (K // rows) * (dots + accum)
+    per_block = 0
+    for g in range(groups):
+        n = min(5, B - 5 * g)
+        per_block += n * (rows // tile) + rows          # dot products: dd, then W
+        per_block += rows + 2 * n * (rows // tile)      # accumulation: W, then part in and out
+    return (K // rows) * per_block * row
 
 
 def twin_module():
@@ -69,18 +75,18 @@ def twin_module():
     from multipred.pcn._fused_kernels import ROWS, _chunk, _sum_parts
     from multipred.pcn._kernels import FASTMATH
 
-    if ROWS != 8:
-        raise RuntimeError(f"the traffic twin mirrors the fused kernels' blocks of 8 rows; they "
+    if ROWS != 10:
+        raise RuntimeError(f"the traffic twin mirrors the fused kernels' blocks of 10 rows; they "
                            f"now use ROWS = {ROWS}: update benchmarks/traffic_bound.py")
 
     @njit(fastmath=FASTMATH, boundscheck=False, inline="always")
-    def dots5x4(A, M, out, b, k):
+    def dots5x5(A, M, out, b, k):
         # one addition per load, into one accumulator per stream: no chain of additions
         # longer than the real tile's (one multiply-add per accumulator and vector)
         zero = np.zeros(1, dtype=out.dtype)[0]
         a0, a1, a2, a3, a4 = A[b], A[b + 1], A[b + 2], A[b + 3], A[b + 4]
-        m0, m1, m2, m3 = M[k], M[k + 1], M[k + 2], M[k + 3]
-        s0 = s1 = s2 = s3 = s4 = t0 = t1 = t2 = t3 = zero
+        m0, m1, m2, m3, m4 = M[k], M[k + 1], M[k + 2], M[k + 3], M[k + 4]
+        s0 = s1 = s2 = s3 = s4 = t0 = t1 = t2 = t3 = t4 = zero
         for j in range(A.shape[1]):
             s0 += a0[j]
             s1 += a1[j]
@@ -91,9 +97,11 @@ def twin_module():
             t1 += m1[j]
             t2 += m2[j]
             t3 += m3[j]
+            t4 += m4[j]
         out[b, k], out[b + 1, k + 1], out[b + 2, k + 2], out[b + 3, k + 3] = s0, s1, s2, s3
-        out[b + 4, k] = s4
-        out[b, k + 1], out[b, k + 2], out[b, k + 3], out[b + 1, k] = t0, t1, t2, t3
+        out[b + 4, k + 4] = s4
+        out[b, k + 1], out[b, k + 2], out[b, k + 3], out[b, k + 4], out[b + 1, k] = \
+            t0, t1, t2, t3, t4
 
     @njit(fastmath=FASTMATH, boundscheck=False, inline="always")
     def dots1(A, M, out, b, k):
@@ -109,32 +117,30 @@ def twin_module():
         B = A.shape[0]
         B5 = (B // 5) * 5
         for b in range(0, B5, 5):
-            for k in range(k0, k1, 4):
-                dots5x4(A, M, out, b, k)
-        for b in range(B5, B):  # leftovers: one read of A and M per row, as _dot1x4 / _dot1x1
+            for k in range(k0, k1, 5):
+                dots5x5(A, M, out, b, k)
+        for b in range(B5, B):  # leftovers: one read of A and M per row, as _dot1x5
             for k in range(k0, k1):
                 dots1(A, M, out, b, k)
 
     @njit(fastmath=FASTMATH, boundscheck=False, inline="always")
-    def axpy8(C, W, k, part, s0, s1):
+    def axpy5(C, W, k, part, s0, s1):
         J = W.shape[1]
-        w0, w1, w2, w3 = W[k], W[k + 1], W[k + 2], W[k + 3]
-        w4, w5, w6, w7 = W[k + 4], W[k + 5], W[k + 6], W[k + 7]
+        w0, w1, w2, w3, w4 = W[k], W[k + 1], W[k + 2], W[k + 3], W[k + 4]
         if s1 - s0 == 5:
             p0, p1, p2, p3, p4 = part[s0], part[s0 + 1], part[s0 + 2], part[s0 + 3], part[s0 + 4]
             for j in range(J):
-                x0 = w0[j]
-                p0[j] += x0 + w1[j]
+                x0, x1 = w0[j], w1[j]
+                p0[j] += x0 + x1
                 p1[j] += w2[j] + w3[j]
-                p2[j] += w4[j] + w5[j]
-                p3[j] += w6[j] + w7[j]
-                p4[j] += x0
+                p2[j] += w4[j]
+                p3[j] += x0
+                p4[j] += x1
         else:
             for b in range(s0, s1):
                 pb = part[b]
                 for j in range(J):
-                    pb[j] += ((w0[j] + w1[j]) + (w2[j] + w3[j])) + \
-                        ((w4[j] + w5[j]) + (w6[j] + w7[j]))
+                    pb[j] += (w0[j] + w1[j]) + (w2[j] + w3[j]) + w4[j]
 
     @njit(fastmath=FASTMATH, parallel=True, boundscheck=False)
     def cause_pass_traffic(W, dd, c, lr, e_above, back, a_next, parts):
@@ -151,8 +157,9 @@ def twin_module():
                 for b in range(c.shape[0]):
                     for k in range(k0, k1):
                         c[b, k] -= lr * (two * e_above[b, k] - two * back[b, k])
-                for b in range(0, c.shape[0], 5):
-                    axpy8(c, W, k0, part, b, min(c.shape[0], b + 5))
+                for k in range(k0, k1, 5):
+                    for b in range(0, c.shape[0], 5):
+                        axpy5(c, W, k, part, b, min(c.shape[0], b + 5))
         _sum_parts(parts, a_next)
 
     return cause_pass_traffic

@@ -4,16 +4,17 @@ One inference step needs, for a layer with weights ``W`` ``(K, J)`` and causes `
 the back-projection ``back = dd @ W.T`` of this step's error and, for the next step, the
 prediction ``a' = c' @ W`` from the moved causes ``c'``. Done apart, each walks the whole of
 ``W``. Here ``W`` is processed a block of ``ROWS`` rows at a time (``ROWS`` rows of the paper's
-visual matrix are 346 kB, which stay in the 2 MB L2 cache):
+visual matrix are 432 kB, which stay in the 2 MB L2 cache):
 
 1. ``back[:, k]`` for the rows ``k`` of the block: dot products over whole rows with a register
-   tile of 5 samples x 4 rows (20 multiply-adds per 5 loads of ``dd`` and 4 of ``W``; ``dd``,
+   tile of 5 samples x 5 rows (25 multiply-adds per 5 loads of ``dd`` and 5 of ``W``; ``dd``,
    432 kB at the paper's shapes, is read from L2); this needs the complete ``dd`` of the step;
 2. ``c[:, k] <- c[:, k] - lr (2 e_above[:, k] - 2 back[:, k])``: the top-down term ``e_above``
    is already known from this step's errors, so the block's causes can move at once;
 3. ``a' += c'[:, k] @ W[k, :]`` while the block is still in L2, over whole rows with a register
-   tile of 8 rows x 5 samples (40 multiply-adds per 8 loads of ``W`` and 5 loads and stores of
-   ``a'``; the eight products are summed in registers before ``a'`` is touched).
+   tile of 5 rows x 5 samples (25 multiply-adds per 5 loads of ``W`` and 5 loads and stores of
+   ``a'``; the five products are summed in registers before ``a'`` is touched, and the 25
+   coefficients stay in registers).
 
 This is an exact reordering of the synchronous step (every gradient of step t comes from the
 state of step t); only the summation order of ``a'`` differs from ``c' @ W``. The rows are cut
@@ -25,8 +26,9 @@ result does not depend on the number of threads.
 the next minibatch, ``a' = c_next @ W`` (the updated block is still in cache), and
 ``forward_rows`` is step 3 alone (``a = c @ W`` without a transposed copy of ``W``).
 Plain-NumPy twins are in ``_numpy_ops``; ``fastmath`` as in ``_kernels`` (no no-NaN/no-inf).
-The tiles were chosen by paired timings against the earlier ones (docs/pcn.md, "Fifth run");
-``benchmarks/ab_fused.py`` repeats such a comparison against any git revision.
+The tiles were chosen by paired timings against the earlier ones (docs/pcn.md, "Fifth run" and
+"Sixth run"); ``benchmarks/ab_fused.py`` repeats such a comparison against any git revision, and
+``benchmarks/traffic_bound.py`` mirrors these blocks and tiles (update it with them).
 """
 
 from __future__ import annotations
@@ -37,73 +39,64 @@ from numba import njit, prange
 from multipred.pcn._kernels import FASTMATH, _rank_row
 
 #: rows of W per block (kept in L2 between the dot products and the accumulation)
-ROWS = 8
+ROWS = 10
 #: pieces the rows are cut into (threads share them; the result is independent of threads)
 CHUNKS = 4
 
 
 @njit(cache=True, boundscheck=False, inline="always")
-def _coef8(C, b, k):
-    """``C[b, k:k+8]`` as eight scalars (held in registers by the caller's loop)."""
-    return (C[b, k], C[b, k + 1], C[b, k + 2], C[b, k + 3],
-            C[b, k + 4], C[b, k + 5], C[b, k + 6], C[b, k + 7])
+def _coef5(C, b, k):
+    """``C[b, k:k+5]`` as five scalars (held in registers by the caller's loop)."""
+    return C[b, k], C[b, k + 1], C[b, k + 2], C[b, k + 3], C[b, k + 4]
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False, inline="always")
-def _axpy8(C, W, k, part, s0, s1):
-    """``part[b] += C[b, k:k+8] @ W[k:k+8, :]`` for ``s0 <= b < s1`` (at most 5 samples).
+def _axpy5(C, W, k, part, s0, s1):
+    """``part[b] += C[b, k:k+5] @ W[k:k+5, :]`` for ``s0 <= b < s1`` (at most 5 samples).
 
-    The eight products of an element are summed in registers and added to ``part`` once, so
-    per vector of columns 8 loads of ``W`` and 5 loads and stores of ``part`` feed 40
-    multiply-adds (with ``contract`` LLVM emits them as one chain of FMAs starting from
-    ``part``, the same order as two passes of 4 rows). Fewer than 5 samples (leftovers, the
-    online step's single sample) go one at a time with the same 8 rows.
+    Per vector of columns 5 loads of ``W`` and 5 loads and stores of ``part`` feed 25
+    multiply-adds, with the 25 coefficients in registers. (8 rows x 5 samples touches ``part``
+    less often, but 17 of its 40 coefficients are reloaded from the stack; with the dot products'
+    5 x 5 tile this one was faster, docs/pcn.md, "Sixth run".) Fewer than 5 samples (leftovers,
+    the online step's single sample) go one at a time with the same 5 rows.
     """
     J = W.shape[1]
-    w0, w1, w2, w3 = W[k], W[k + 1], W[k + 2], W[k + 3]
-    w4, w5, w6, w7 = W[k + 4], W[k + 5], W[k + 6], W[k + 7]
+    w0, w1, w2, w3, w4 = W[k], W[k + 1], W[k + 2], W[k + 3], W[k + 4]
     if s1 - s0 == 5:
         p0, p1, p2, p3, p4 = part[s0], part[s0 + 1], part[s0 + 2], part[s0 + 3], part[s0 + 4]
-        a0, a1, a2, a3, a4, a5, a6, a7 = _coef8(C, s0, k)
-        b0, b1, b2, b3, b4, b5, b6, b7 = _coef8(C, s0 + 1, k)
-        c0, c1, c2, c3, c4, c5, c6, c7 = _coef8(C, s0 + 2, k)
-        d0, d1, d2, d3, d4, d5, d6, d7 = _coef8(C, s0 + 3, k)
-        e0, e1, e2, e3, e4, e5, e6, e7 = _coef8(C, s0 + 4, k)
+        a0, a1, a2, a3, a4 = _coef5(C, s0, k)
+        b0, b1, b2, b3, b4 = _coef5(C, s0 + 1, k)
+        c0, c1, c2, c3, c4 = _coef5(C, s0 + 2, k)
+        d0, d1, d2, d3, d4 = _coef5(C, s0 + 3, k)
+        e0, e1, e2, e3, e4 = _coef5(C, s0 + 4, k)
         for j in range(J):
-            x0, x1, x2, x3 = w0[j], w1[j], w2[j], w3[j]
-            x4, x5, x6, x7 = w4[j], w5[j], w6[j], w7[j]
-            p0[j] += ((a0 * x0 + a1 * x1) + (a2 * x2 + a3 * x3)) + \
-                ((a4 * x4 + a5 * x5) + (a6 * x6 + a7 * x7))
-            p1[j] += ((b0 * x0 + b1 * x1) + (b2 * x2 + b3 * x3)) + \
-                ((b4 * x4 + b5 * x5) + (b6 * x6 + b7 * x7))
-            p2[j] += ((c0 * x0 + c1 * x1) + (c2 * x2 + c3 * x3)) + \
-                ((c4 * x4 + c5 * x5) + (c6 * x6 + c7 * x7))
-            p3[j] += ((d0 * x0 + d1 * x1) + (d2 * x2 + d3 * x3)) + \
-                ((d4 * x4 + d5 * x5) + (d6 * x6 + d7 * x7))
-            p4[j] += ((e0 * x0 + e1 * x1) + (e2 * x2 + e3 * x3)) + \
-                ((e4 * x4 + e5 * x5) + (e6 * x6 + e7 * x7))
+            x0, x1, x2, x3, x4 = w0[j], w1[j], w2[j], w3[j], w4[j]
+            p0[j] += a0 * x0 + a1 * x1 + a2 * x2 + a3 * x3 + a4 * x4
+            p1[j] += b0 * x0 + b1 * x1 + b2 * x2 + b3 * x3 + b4 * x4
+            p2[j] += c0 * x0 + c1 * x1 + c2 * x2 + c3 * x3 + c4 * x4
+            p3[j] += d0 * x0 + d1 * x1 + d2 * x2 + d3 * x3 + d4 * x4
+            p4[j] += e0 * x0 + e1 * x1 + e2 * x2 + e3 * x3 + e4 * x4
     else:
         for b in range(s0, s1):
             pb = part[b]
-            a0, a1, a2, a3, a4, a5, a6, a7 = _coef8(C, b, k)
+            a0, a1, a2, a3, a4 = _coef5(C, b, k)
             for j in range(J):
-                pb[j] += ((a0 * w0[j] + a1 * w1[j]) + (a2 * w2[j] + a3 * w3[j])) + \
-                    ((a4 * w4[j] + a5 * w5[j]) + (a6 * w6[j] + a7 * w7[j]))
+                pb[j] += a0 * w0[j] + a1 * w1[j] + a2 * w2[j] + a3 * w3[j] + a4 * w4[j]
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False, inline="always")
 def _axpy_rows(C, W, k0, k1, part):
     """``part += C[:, k0:k1] @ W[k0:k1, :]``.
 
-    Register tile: 8 rows of ``W`` x 5 samples over whole rows (:func:`_axpy8`); the rows left
-    over after the last group of 8 (only at the end of a piece) go one at a time.
+    Register tile: 5 rows of ``W`` x 5 samples over whole rows (:func:`_axpy5`); the rows left
+    over after the last group of 5 (only at the end of a piece) go one at a time.
     """
     B = C.shape[0]
     k = k0
-    while k + 8 <= k1:
+    while k + 5 <= k1:
         for b in range(0, B, 5):
-            _axpy8(C, W, k, part, b, min(B, b + 5))
-        k += 8
+            _axpy5(C, W, k, part, b, min(B, b + 5))
+        k += 5
     while k < k1:
         w0 = W[k]
         for b in range(B):
@@ -115,20 +108,22 @@ def _axpy_rows(C, W, k0, k1, part):
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False, inline="always")
-def _dot5x4(A, M, out, b, k):
-    """``out[b:b+5, k:k+4] = A[b:b+5] @ M[k:k+4].T`` over whole rows.
+def _dot5x5(A, M, out, b, k):
+    """``out[b:b+5, k:k+5] = A[b:b+5] @ M[k:k+5].T`` over whole rows.
 
-    20 accumulators: per vector of columns 5 loads of ``A`` and 4 of ``M`` feed 20
-    multiply-adds. Against a tile of 10 samples x 2 rows (12 loads per 20) it reads each row
-    of ``A`` half as often from L2, which is where ``A`` (the step's whole error) lives.
+    25 accumulators (with the 5 values of ``A`` and one of ``M`` 31 of the 32 vector
+    registers): per vector of columns 5 loads of ``A`` and 5 of ``M`` feed 25 multiply-adds.
+    Against the 5 x 4 tile before it, ``A`` (the step's whole error, in L2) is read once per 5
+    rows of ``M`` instead of per 4.
     """
     zero = np.zeros(1, dtype=out.dtype)[0]
     a0, a1, a2, a3, a4 = A[b], A[b + 1], A[b + 2], A[b + 3], A[b + 4]
-    m0, m1, m2, m3 = M[k], M[k + 1], M[k + 2], M[k + 3]
+    m0, m1, m2, m3, m4 = M[k], M[k + 1], M[k + 2], M[k + 3], M[k + 4]
     s00 = s01 = s02 = s03 = s04 = zero
     s10 = s11 = s12 = s13 = s14 = zero
     s20 = s21 = s22 = s23 = s24 = zero
     s30 = s31 = s32 = s33 = s34 = zero
+    s40 = s41 = s42 = s43 = s44 = zero
     for j in range(A.shape[1]):
         v0, v1, v2, v3, v4 = a0[j], a1[j], a2[j], a3[j], a4[j]
         x = m0[j]
@@ -155,6 +150,12 @@ def _dot5x4(A, M, out, b, k):
         s32 += v2 * x
         s33 += v3 * x
         s34 += v4 * x
+        x = m4[j]
+        s40 += v0 * x
+        s41 += v1 * x
+        s42 += v2 * x
+        s43 += v3 * x
+        s44 += v4 * x
     out[b, k], out[b + 1, k], out[b + 2, k], out[b + 3, k], out[b + 4, k] = \
         s00, s01, s02, s03, s04
     out[b, k + 1], out[b + 1, k + 1], out[b + 2, k + 1], out[b + 3, k + 1], out[b + 4, k + 1] = \
@@ -163,22 +164,25 @@ def _dot5x4(A, M, out, b, k):
         s20, s21, s22, s23, s24
     out[b, k + 3], out[b + 1, k + 3], out[b + 2, k + 3], out[b + 3, k + 3], out[b + 4, k + 3] = \
         s30, s31, s32, s33, s34
+    out[b, k + 4], out[b + 1, k + 4], out[b + 2, k + 4], out[b + 3, k + 4], out[b + 4, k + 4] = \
+        s40, s41, s42, s43, s44
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False, inline="always")
-def _dot1x4(A, M, out, b, k):
-    """``out[b, k:k+4] = M[k:k+4] @ A[b]`` (a leftover sample, or the online step's one)."""
+def _dot1x5(A, M, out, b, k):
+    """``out[b, k:k+5] = M[k:k+5] @ A[b]`` (a leftover sample, or the online step's one)."""
     zero = np.zeros(1, dtype=out.dtype)[0]
     a0 = A[b]
-    m0, m1, m2, m3 = M[k], M[k + 1], M[k + 2], M[k + 3]
-    s0 = s1 = s2 = s3 = zero
+    m0, m1, m2, m3, m4 = M[k], M[k + 1], M[k + 2], M[k + 3], M[k + 4]
+    s0 = s1 = s2 = s3 = s4 = zero
     for j in range(A.shape[1]):
         v = a0[j]
         s0 += v * m0[j]
         s1 += v * m1[j]
         s2 += v * m2[j]
         s3 += v * m3[j]
-    out[b, k], out[b, k + 1], out[b, k + 2], out[b, k + 3] = s0, s1, s2, s3
+        s4 += v * m4[j]
+    out[b, k], out[b, k + 1], out[b, k + 2], out[b, k + 3], out[b, k + 4] = s0, s1, s2, s3, s4
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False, inline="always")
@@ -195,20 +199,20 @@ def _dot1x1(A, M, out, b, k):
 def _dots_rows(A, M, out, k0, k1):
     """``out[:, k] = A @ M[k].T`` for ``k0 <= k < k1``.
 
-    Tiles of 5 samples x 4 rows (:func:`_dot5x4`) over whole rows; leftover samples go one at
-    a time, 4 rows at once, and leftover rows one at a time.
+    Tiles of 5 samples x 5 rows (:func:`_dot5x5`) over whole rows; leftover samples go one at
+    a time, 5 rows at once, and leftover rows one at a time.
     """
     B = A.shape[0]
     B5 = (B // 5) * 5
-    k4 = k0 + ((k1 - k0) // 4) * 4
+    k5 = k0 + ((k1 - k0) // 5) * 5
     for b in range(0, B5, 5):
-        for k in range(k0, k4, 4):
-            _dot5x4(A, M, out, b, k)
+        for k in range(k0, k5, 5):
+            _dot5x5(A, M, out, b, k)
     for b in range(B5, B):
-        for k in range(k0, k4, 4):
-            _dot1x4(A, M, out, b, k)
+        for k in range(k0, k5, 5):
+            _dot1x5(A, M, out, b, k)
     for b in range(B):
-        for k in range(k4, k1):
+        for k in range(k5, k1):
             _dot1x1(A, M, out, b, k)
 
 
