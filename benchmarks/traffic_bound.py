@@ -32,7 +32,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 
@@ -184,6 +183,9 @@ def main(argv=None):
     from multipred.pcn import _fused_kernels as fk
     from multipred.pcn import _memory as mem
 
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from ab_fused import paired  # one call of each side, alternating, as ab_fused times them
+
     twin = twin_module()
     peak = args.fma_peak if args.fma_peak else fma_peak_gflops()
     print(f"cause_pass against its traffic twin: numba threads {numba.get_num_threads()}, load "
@@ -203,13 +205,7 @@ def main(argv=None):
         fns = [lambda f=f, args_=args_: f(*args_) for f in (twin, fk.cause_pass)]
         for f in fns:
             f()
-        times = ([], [])
-        for i in range(args.pairs):
-            for k in ((0, 1) if i % 2 == 0 else (1, 0)):
-                t = time.perf_counter()
-                fns[k]()
-                times[k].append(time.perf_counter() - t)
-        tw, real = (np.asarray(t) for t in times)
+        tw, real = (np.asarray(t) for t in paired(fns, args.pairs))
         nbytes = traffic_bytes(B, K, J)
         flop = 4.0 * B * K * J
         print(f"  minibatch {B}: real {real.min() * 1e3:.2f} ms best, {np.median(real) * 1e3:.2f} "
