@@ -65,6 +65,37 @@ def test_kernel_matches_numpy_twin(shift):
     assert np.array_equal(W, W.T) and np.all(np.diag(W) == 0)
 
 
+def _plain_loop(Q, R, shift):
+    """The distance as written: float64 terms summed row by row, column by column."""
+    out = np.empty((len(Q), len(R)))
+    h, w = Q.shape[1:]
+    for i in range(len(Q)):
+        for j in range(len(R)):
+            best = np.inf
+            for s in range(-shift, shift + 1):
+                a0, b0, width = max(s, 0), max(-s, 0), w - abs(s)
+                acc = 0.0
+                for y in range(h):
+                    for x in range(width):
+                        acc += abs(float(Q[i, y, a0 + x]) - float(R[j, y, b0 + x]))
+                best = min(best, acc / (h * width))
+            out[i, j] = best
+    return out
+
+
+@pytest.mark.parametrize("symmetric", [False, True])
+def test_kernel_equals_the_plain_loop_across_blocks(symmetric):
+    # more references than one block of the kernel, and a last block that is only partly full
+    from multipred.baselines._templates_kernels import BLOCK
+
+    rng = np.random.default_rng(7)
+    R = rng.random((BLOCK + 9, 3, 8)).astype(np.float32)
+    Q = R if symmetric else rng.random((5, 3, 8)).astype(np.float32)
+    got = shifted_mad_kernel(Q, R, 2, symmetric, np.full((len(Q), len(R)), -1.0))
+    # same terms in the same order in float64: equal, not merely close
+    np.testing.assert_array_equal(got, _plain_loop(Q, R, 2))
+
+
 def test_tactile_combination_vita_slam_style():
     rng = np.random.default_rng(2)
     imgs = rng.random((4, 45, 80, 3))
