@@ -12,7 +12,8 @@ from numba import njit, prange
 
 #: references per block of the kernel: the block's accumulators (2 shift + 1 per reference,
 #: 5.6 KB at shift 5) and its slab of one template row (w x BLOCK float64, 20 KB at w = 40)
-#: stay in L1 at the default sizes; 32-400 measured within a few percent of each other
+#: stay in L1 at the default sizes (400 x 400 templates, one run: 16 is 1.4x slower, 32-256
+#: within the noise of about 15 %)
 BLOCK = 64
 
 
