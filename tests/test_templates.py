@@ -159,3 +159,26 @@ def test_refusals():
         TemplateMatcher().distances({"audio": imgs})
     with pytest.raises(ValueError, match="must match the images"):
         template_distances(imgs, tactile_query=np.zeros((2, 72)), tactile_weight=1.0)
+
+
+def test_entry_matches_a_set_against_itself_once_with_the_full_products_values(monkeypatch):
+    import multipred.baselines.templates as T
+    from multipred.experiments.models import make_entry
+    from multipred.experiments.profiles import get_profile
+
+    rng = np.random.default_rng(3)
+    shape = (45, 80, 3)  # the simulated eyes' images: templates of the default 22 x 40
+    views = {"visual": rng.random((11, 45 * 80 * 3)).astype(np.float32),
+             "tactile": rng.random((11, 6)).astype(np.float32)}
+    entry = make_entry("templates", get_profile("quick"), 0, shape)
+    copy = {k: v.copy() for k, v in views.items()}
+    kernel, modes = T.template_distance_matrix, []
+    monkeypatch.setattr(T, "template_distance_matrix",
+                        lambda Q, R=None, **kw: modes.append(R is None) or kernel(Q, R, **kw))
+    for cond in (views, {"visual": views["visual"]}, {"tactile": views["tactile"]}):
+        other = {k: copy[k] for k in cond}
+        within = entry.distances(cond, cond)   # the same object: the within-set mode
+        full = entry.distances(cond, other)    # equal arrays, another object: every pair
+        np.testing.assert_array_equal(within, full)
+        assert np.array_equal(within, within.T) and np.all(np.diag(within) == 0)
+    assert modes == [True, False, True, False]  # the two conditions with images

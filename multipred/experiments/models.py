@@ -253,7 +253,9 @@ class TemplateEntry(_Entry):
         weight = 1.0 if "tactile" in query else 0.0
         matcher = TemplateMatcher(visual_scale=0.25, tactile_weight=weight,
                                   image_shape=self.image_shape)
-        return matcher.distances(query, reference)
+        # a set against itself: the matcher's within-set mode computes each pair once and
+        # mirrors it, which gives exactly the full product's values (the shifts run both ways)
+        return matcher.distances(query, None if reference is query else reference)
 
 
 def make_entry(name: str, profile: Profile, seed: int, image_shape) -> _Entry:
