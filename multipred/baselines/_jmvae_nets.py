@@ -9,15 +9,37 @@ for each weight at every step; at the paper's sizes that is three 43 MB buffers 
 on Linux each of them is a new ``mmap`` whose page faults cost more than the matrix product
 that fills it. Direct mode computes exactly the same products (``grad_W = g.T @ x``,
 ``grad_b = sum(g)``) into buffers allocated once.
+
+A large weight goes one step further (``fused`` mode, :meth:`JMVAENet.set_fused_adam`): its
+Adam update is done inside the backward pass by the Numba kernel
+:func:`multipred.baselines._adam_kernels.adam_rows`, which computes each row of the weight
+gradient, the input gradient's share of the old weights, Adam's update of the row and its moment
+estimates, and (for a first layer, whose next input is known) the next step's product, while the
+row is in cache. The full-size gradient is never stored and the weights and moments are read and
+written once a step: six passes over the three matrices instead of about ten. The update uses
+the optimiser's own state tensors (``optimizer.state[weight]``, initialised as
+``torch.optim.Adam(fused=True)`` does), so checkpoints, epoch snapshots and ``state_dict`` work
+unchanged; the arithmetic is Adam's, and in float64 the parameters after a few steps equal the
+unfused path's to about 1e-16. In float32 they differ by rounding, which Adam's normalised step
+magnifies for gradients that are zero up to rounding (see docs/jmvae.md).
 """
 
 from __future__ import annotations
 
+import math
 from itertools import pairwise
 
+import numba
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+from multipred.baselines._adam_kernels import adam_rows
+from multipred.pcn._kernels import rowdot
+
+#: a fused layer's forward product uses rowdot up to this batch size, BLAS above it
+ROWDOT_MAX_BATCH = 32
 
 ACTIVATIONS = ("relu", "leaky_relu")
 LEAK = 0.2  # slope of leaky ReLU, the value MultiPredNet uses
@@ -37,14 +59,19 @@ class _DirectLinearFn(torch.autograd.Function):
     def forward(ctx, x, weight, bias, layer):
         ctx.save_for_backward(x)
         ctx.layer = layer
+        if layer.fused is not None:
+            return layer.fused.forward(x, weight, bias)
         return F.linear(x, weight, bias)
 
     @staticmethod
     def backward(ctx, g):
         (x,) = ctx.saved_tensors
         layer = ctx.layer
-        layer._accumulate(g, x)
-        gx = g @ layer.weight if ctx.needs_input_grad[0] else None
+        if layer.fused is not None:
+            gx = layer._fused_update(g, x, ctx.needs_input_grad[0])
+        else:
+            layer._accumulate(g, x)
+            gx = g @ layer.weight if ctx.needs_input_grad[0] else None
         return gx, None, None, None
 
 
@@ -54,6 +81,7 @@ class Linear(nn.Linear):
     def __init__(self, in_features: int, out_features: int, dtype=None):
         super().__init__(in_features, out_features, dtype=dtype)
         self.direct = False
+        self.fused = None  # an _AdamInBackward while the weight is updated in the backward pass
         self._fresh = True
 
     def forward(self, x):
@@ -70,6 +98,89 @@ class Linear(nn.Linear):
         else:
             w.addmm_(g.t(), x)
             b.add_(g.sum(0))
+
+    def _fused_update(self, g, x, need_gx):
+        """Bias gradient as usual; weight gradient and Adam update block by block (see above)."""
+        if not self._fresh:
+            raise RuntimeError("a layer whose weight is updated in the backward pass was used "
+                               "twice in one step; switch fused mode off for this network")
+        torch.sum(g, 0, out=self.bias.grad)
+        self._fresh = False
+        return self.fused.update(self.weight, g, x, need_gx)
+
+
+class _AdamInBackward:
+    """Adam's update of one weight matrix inside the backward pass (module docstring).
+
+    ``opt`` is the ``torch.optim.Adam`` that holds the weight (its state is used and kept up to
+    date, its hyperparameters are read at every step); the weight's ``.grad`` stays None, so
+    ``opt.step()`` skips it.
+    """
+
+    def __init__(self, opt, group):
+        self.opt = opt
+        self.group = group
+        self.next_x = None  # the input this layer will see in the next step, if known
+        self._pre = None  # (weight version, next_x, next_x @ W_new.T) from the last update
+
+    def expect(self, x) -> None:
+        """Announce the next step's input: the update then also computes ``x @ W_new.T``."""
+        self.next_x = x
+
+    def forward(self, x, weight, bias):
+        """``x @ W.T + b``: from the product made in the last update if it still holds, else
+        with the small-batch kernel :func:`multipred.pcn._kernels.rowdot` (reads ``W`` once)."""
+        pre, self._pre = self._pre, None
+        if pre is not None and pre[1] is x and pre[0] == weight._version:
+            return torch.add(pre[2], bias)
+        if x.shape[0] > ROWDOT_MAX_BATCH:
+            return F.linear(x, weight, bias)
+        xa = np.ascontiguousarray(x.detach().numpy())
+        out = np.empty((x.shape[0], weight.shape[0]), dtype=xa.dtype)
+        rowdot(xa, weight.detach().numpy(), out)
+        return torch.add(torch.from_numpy(out), bias)
+
+    def state(self, weight):
+        st = self.opt.state[weight]
+        if not st:  # the lazy initialisation torch.optim.Adam(fused=True) does
+            st["step"] = torch.zeros((), dtype=torch.float32, device=weight.device)
+            st["exp_avg"] = torch.zeros_like(weight, memory_format=torch.preserve_format)
+            st["exp_avg_sq"] = torch.zeros_like(weight, memory_format=torch.preserve_format)
+        return st
+
+    def update(self, weight, g, x, need_gx):
+        """Adam step of ``weight`` from the output gradient ``g`` and the input ``x``.
+
+        Returns the input gradient ``g @ W_old`` if ``need_gx``, else None.
+        """
+        group = self.group
+        st = self.state(weight)
+        step = st["step"]
+        step += 1
+        t = float(step)
+        beta1, beta2 = group["betas"]
+        W = weight.detach().numpy()
+        dt = W.dtype.type
+        n_out, n_in = W.shape
+        parts = max(1, min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS))
+        gx_parts = np.empty((parts if need_gx else 0, g.shape[0], n_in), W.dtype)
+        nx, self.next_x, self._pre = self.next_x, None, None
+        nxa = np.empty((0, n_in), W.dtype) if nx is None else nx.detach().numpy()
+        preT = np.empty((n_out, nxa.shape[0]), W.dtype)
+        old = numba.get_num_threads()
+        numba.set_num_threads(parts)  # as many threads as torch is allowed (JMVAE.n_threads)
+        try:
+            adam_rows(W, st["exp_avg"].numpy(), st["exp_avg_sq"].numpy(),
+                      np.ascontiguousarray(g.detach().numpy()),
+                      np.ascontiguousarray(x.detach().numpy()),
+                      dt(group["lr"] / (1.0 - beta1 ** t)), dt(beta1), dt(beta2),
+                      dt(group["eps"]), dt(1.0 / math.sqrt(1.0 - beta2 ** t)), gx_parts, nxa,
+                      preT, parts)
+        finally:
+            numba.set_num_threads(old)
+        if nx is not None:
+            self._pre = (weight._version, nx, torch.from_numpy(preT.T))
+        return torch.from_numpy(gx_parts.sum(0)) if need_gx else None
 
 
 class MLP(nn.Module):
@@ -149,11 +260,47 @@ class JMVAENet(nn.Module):
         """Switch the in-place gradient path on (allocating the buffers) or off (freeing them)."""
         for layer in self.linears():
             layer.direct = on
+            if not on:
+                layer.fused = None
             for p in (layer.weight, layer.bias):
                 if on and p.grad is None:
                     p.grad = torch.zeros_like(p)
                 elif not on:
                     p.grad = None
+
+    def set_fused_adam(self, opt, min_size: int | None) -> list:
+        """Update every weight with at least ``min_size`` entries inside the backward pass.
+
+        ``opt`` must be the ``torch.optim.Adam`` over this network's parameters, in direct
+        mode, with plain Adam settings (no weight decay, AMSGrad, maximize or differentiable
+        mode) and a float learning rate; otherwise, or with ``min_size=None``, every layer goes
+        back to the ordinary path. Returns the layers that were switched to fused mode.
+        """
+        fused = []
+        group = None if opt is None else _plain_adam_group(opt)
+        for layer in self.linears():
+            on = (group is not None and min_size is not None and layer.direct
+                  and layer.weight.numel() >= min_size and layer.weight.is_contiguous())
+            layer.fused = _AdamInBackward(opt, group) if on else None
+            if on:
+                layer.weight.grad = None
+                fused.append(layer)
+            elif layer.direct and layer.weight.grad is None:
+                layer.weight.grad = torch.zeros_like(layer.weight)
+        return fused
+
+    def expect_inputs(self, xs: dict) -> None:
+        """Announce the next step's inputs (tensors by modality) to the fused first layers.
+
+        Their update in this step's backward pass then also computes the next step's product
+        with the new weights while each block is in cache; the next forward uses it if it is
+        given the very same tensor and the weights have not been changed since.
+        """
+        for enc in (self.joint, *self.unimodal.values()):
+            for m, branch in enc.branches.items():
+                first = branch.layers[0]
+                if first.fused is not None and m in xs:
+                    first.fused.expect(xs[m])
 
     def begin_step(self) -> None:
         """Mark every gradient buffer as stale; the next backward overwrites it."""
@@ -169,3 +316,14 @@ class JMVAENet(nn.Module):
     def decode(self, z):
         """Decoder outputs (logits / pre-activation means) for every modality."""
         return {m: self.decoders[m](z) for m in self.names}
+
+
+def _plain_adam_group(opt):
+    """The single parameter group of ``opt`` if it is plain Adam; None otherwise."""
+    if not isinstance(opt, torch.optim.Adam) or len(opt.param_groups) != 1:
+        return None
+    group = opt.param_groups[0]
+    plain = (not group["amsgrad"] and group["weight_decay"] == 0 and not group["maximize"]
+             and not group["differentiable"] and not group.get("decoupled_weight_decay", False)
+             and not torch.is_tensor(group["lr"]))
+    return group if plain else None

@@ -190,7 +190,20 @@ class JMVAE:
         (kl only) and ``"beta"`` (the warm-up weight), each a list with one value per epoch.
     n_epochs_ : int
         Epochs trained so far (over every call of ``fit``).
+
+    Notes
+    -----
+    In ``fit``, every weight with at least ``fused_update_min`` entries (a class attribute,
+    default ``2**20``: at the paper's sizes the three 10800 x 1000 matrices) is updated inside the
+    backward pass by a Numba kernel that fuses its gradient with its Adam update (see
+    ``multipred.baselines._jmvae_nets``); set it to None on the class or an instance to use
+    torch's Adam for every parameter. Both paths run the same Adam on the same state: in float64
+    they agree to about 1e-16 after a few steps; in float32 they differ by rounding, and a seed's
+    model is reproducible on one path, not across the two.
     """
+
+    #: weights with at least this many entries get the fused gradient + Adam kernel; None: none
+    fused_update_min: int | None = 1 << 20
 
     def __init__(self, kind: str = "kl", modalities: dict | None = None, latent: int = 100,
                  alpha: float = 0.1, likelihoods: dict | None = None, gaussian_var: float = 0.5,
@@ -334,6 +347,7 @@ class JMVAE:
             self._order_rng = np.random.default_rng(self.seed + 2)
         net.train()
         net.set_direct(True)
+        net.set_fused_adam(self._opt, self.fused_update_min)
         snapshot = _Snapshot()
         bar = progress(range(epochs), enable=show, desc=f"JMVAE-{self.kind}", unit="epoch")
         try:
@@ -343,10 +357,14 @@ class JMVAE:
                 snapshot.take(net, self._opt)
                 order = self._order_rng.permutation(n) if shuffle else np.arange(n)
                 sums: dict[str, float] = {}
-                for start in range(0, n, batch_size):
-                    idx = torch.from_numpy(order[start:start + batch_size])
-                    xs = [T[m].index_select(0, idx) for m in names]
-                    terms = self._step(L, net, names, xs, beta)
+                batches = [torch.from_numpy(order[s:s + batch_size])
+                           for s in range(0, n, batch_size)]
+                nxt = [T[m].index_select(0, batches[0]) for m in names]
+                for b, idx in enumerate(batches):
+                    xs = nxt  # the very tensors announced to the fused layers last step
+                    nxt = ([T[m].index_select(0, batches[b + 1]) for m in names]
+                           if b + 1 < len(batches) else None)
+                    terms = self._step(L, net, names, xs, beta, nxt)
                     loss = float(terms["loss"])
                     if not math.isfinite(loss):
                         snapshot.restore(net, self._opt)
@@ -366,10 +384,14 @@ class JMVAE:
             net.set_direct(False)
             net.eval()
 
-    def _step(self, L, net, names, xs, beta):
-        """One Adam step on the minibatch ``xs`` (tensors in the order of ``names``)."""
+    def _step(self, L, net, names, xs, beta, nxt=None):
+        """One Adam step on the minibatch ``xs`` (tensors in the order of ``names``); ``nxt``,
+        if given, is the next step's minibatch (the fused first layers precompute its product).
+        """
         net.begin_step()
         terms = self._terms(L, net, names, xs, beta)
+        if nxt is not None:
+            net.expect_inputs(dict(zip(names, nxt)))
         terms["loss"].backward()
         net.check_step()
         self._opt.step()
