@@ -158,16 +158,13 @@ def _next_block(preT, Wb, nx, o, j0, j1):
 
 
 @njit(cache=True, fastmath=_FASTMATH, error_model="numpy", boundscheck=False)
-def _rows(W, m, v, g, x, step_size, b1, b2, eps, inv_bc2, gxp, nx, preT, r0, r1, need_gx,
-          has_next):
+def _rows(W, m, v, g, x, step_size, b1, c1, b2, c2, eps, inv_bc2, gxp, nx, preT, r0, r1,
+          need_gx, has_next):
     """Rows ``r0 .. r1-1`` of :func:`adam_rows` on the calling thread; ``gxp`` is (K, in)."""
     n_in = W.shape[1]
     dt = W.dtype.type
-    one = dt(1.0)
     zero = dt(0.0)
     tiny = dt(np.finfo(W.dtype).tiny)
-    c1 = one - b1
-    c2 = one - b2
     acc = np.empty(BLOCK, W.dtype)
     for q0 in range(r0, r1, GROUP):
         q1 = min(r1, q0 + GROUP)
@@ -197,13 +194,15 @@ def _rows(W, m, v, g, x, step_size, b1, b2, eps, inv_bc2, gxp, nx, preT, r0, r1,
 
 
 @njit(cache=True, parallel=True, boundscheck=False)
-def adam_rows(W, m, v, g, x, step_size, b1, b2, eps, inv_bc2, gx_parts, nx, preT, parts):
+def adam_rows(W, m, v, g, x, step_size, b1, c1, b2, c2, eps, inv_bc2, gx_parts, nx, preT,
+              parts):
     """Fused weight gradient, input gradient, Adam update and next product (module docstring).
 
     ``W``, ``m``, ``v`` (out, in) are updated in place. ``gx_parts`` (P, K, in) receives one
     partial input gradient per thread range (zeroed here; P = 0 skips the input gradient),
     ``nx`` (Kn, in) and ``preT`` (out, Kn) the next product (Kn = 0 skips it). The scalars must
-    have ``W``'s dtype. All arrays C-contiguous. ``parts``: how many contiguous row ranges
+    have ``W``'s dtype; ``c1 = 1 - b1`` and ``c2 = 1 - b2`` are rounded from double precision
+    (in float32, ``1 - float32(0.999)`` is 4.7e-5 away from 0.001). All arrays C-contiguous. ``parts``: how many contiguous row ranges
     (one per thread: ``numba.get_num_threads()``).
     """
     n_out = W.shape[0]
@@ -217,7 +216,7 @@ def adam_rows(W, m, v, g, x, step_size, b1, b2, eps, inv_bc2, gx_parts, nx, preT
         if need_gx:
             gxp = gx_parts[p]
             gxp[:, :] = 0.0
-        _rows(W, m, v, g, x, step_size, b1, b2, eps, inv_bc2, gxp, nx, preT,
+        _rows(W, m, v, g, x, step_size, b1, c1, b2, c2, eps, inv_bc2, gxp, nx, preT,
               (n_out * p) // parts, (n_out * (p + 1)) // parts, need_gx, has_next)
 
 

@@ -173,8 +173,8 @@ class _AdamInBackward:
             adam_rows(W, st["exp_avg"].numpy(), st["exp_avg_sq"].numpy(),
                       np.ascontiguousarray(g.detach().numpy()),
                       np.ascontiguousarray(x.detach().numpy()),
-                      dt(group["lr"] / (1.0 - beta1 ** t)), dt(beta1), dt(beta2),
-                      dt(group["eps"]), dt(1.0 / math.sqrt(1.0 - beta2 ** t)), gx_parts, nxa,
+                      dt(group["lr"] / (1.0 - beta1 ** t)), dt(beta1), dt(1.0 - beta1),
+                      dt(beta2), dt(1.0 - beta2), dt(group["eps"]), dt(1.0 / math.sqrt(1.0 - beta2 ** t)), gx_parts, nxa,
                       preT, parts)
         finally:
             numba.set_num_threads(old)
