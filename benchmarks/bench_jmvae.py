@@ -5,11 +5,16 @@ Each configuration trains for a fraction of an epoch (``--steps`` minibatches af
 steps) and the epoch and 200-epoch times are extrapolated from the measured time per step (the
 script says so in its output). Side by side in one run it times:
 
-* ``library``: ``JMVAE._step`` as ``fit`` runs it (in-place gradient buffers + fused Adam);
-* ``autograd+foreach``: the same network and loss with the textbook torch loop (fresh gradients
-  each step, ``zero_grad()``, torch's default Adam), and the two mixed variants;
-* a breakdown of every step into forward + backward and the Adam update, with the bytes the
-  fused Adam update must move (7 float32 reads/writes per parameter) and the rate it reaches;
+* ``library``: the step as ``fit`` runs it: the three large weights updated inside the backward
+  pass by the fused gradient + Adam kernel (``multipred.baselines._adam_kernels``), the next
+  minibatch announced so the first layers precompute its product, every other parameter with
+  in-place gradient buffers and torch's fused Adam;
+* ``in-place grads + fused Adam``: the previous library step (torch's fused Adam for every
+  parameter), and the textbook torch loop (fresh gradients each step, ``zero_grad()``, torch's
+  default Adam) with the mixed variants;
+* a breakdown of every step into forward + backward (which holds the fused kernel) and
+  ``opt.step()``, with the bytes an Adam step must move and the time that takes at the measured
+  copy bandwidth (the floor);
 * the library step with 1 and 2 torch threads, and ``transform`` throughput.
 
 Run: ``python benchmarks/bench_jmvae.py`` (about 5 minutes) or ``--quick`` (a short smoke run).
@@ -58,8 +63,9 @@ def batches(data, batch, steps, seed=0):
         yield [T[k].index_select(0, idx) for k in DIMS]
 
 
-def time_variant(kind, data, *, direct, fused, threads, batch, steps, warm):
-    """Seconds per minibatch step; also (fwd+bwd, optimizer) seconds per step."""
+def time_variant(kind, data, *, direct, fused, threads, batch, steps, warm, kernel=False):
+    """Seconds per minibatch step; also (fwd+bwd, optimizer) seconds per step and the number of
+    parameters the fused kernel updates."""
     import torch
 
     from multipred.baselines import _jmvae_losses as L
@@ -73,9 +79,11 @@ def time_variant(kind, data, *, direct, fused, threads, batch, steps, warm):
         opt = torch.optim.Adam(net.parameters(), lr=m.lr, fused=fused or None)
         net.train()
         net.set_direct(direct)
+        in_kernel = net.set_fused_adam(opt, JMVAE.fused_update_min) if kernel else []
         t_fb = t_opt = 0.0
         total = None
-        for i, xs in enumerate(batches(data, batch, warm + steps)):
+        mbs = list(batches(data, batch, warm + steps + 1))
+        for i, xs in enumerate(mbs[:-1]):
             if i == warm:
                 total = time.perf_counter()
                 t_fb = t_opt = 0.0
@@ -85,6 +93,8 @@ def time_variant(kind, data, *, direct, fused, threads, batch, steps, warm):
             else:
                 opt.zero_grad()  # set_to_none=True, torch's default
             loss = m._terms(L, net, names, xs, 1.0)["loss"]
+            if in_kernel:
+                net.expect_inputs(dict(zip(names, mbs[i + 1])))
             loss.backward()
             t1 = time.perf_counter()
             opt.step()
@@ -93,9 +103,11 @@ def time_variant(kind, data, *, direct, fused, threads, batch, steps, warm):
             t_opt += t2 - t1
         total = time.perf_counter() - total
         n_params = sum(p.numel() for p in net.parameters())
+        n_kernel = sum(layer.weight.numel() for layer in in_kernel)
+        net.set_direct(False)
     finally:
         torch.set_num_threads(old)
-    return total / steps, t_fb / steps, t_opt / steps, n_params
+    return total / steps, t_fb / steps, t_opt / steps, n_params, n_kernel
 
 
 def copy_bandwidth(threads):
@@ -162,36 +174,43 @@ def main(argv=None):
     print(f"torch copy bandwidth ({args.threads} threads, 256 MB): {bw / 1e9:.1f} GB/s "
           f"(read + write)\n")
     time_variant("zero", data, direct=True, fused=True, threads=args.threads,
-                 batch=args.batch, steps=1, warm=warm)  # process warm-up, not reported
+                 batch=args.batch, steps=1, warm=warm, kernel=True)  # warm-up, not reported
 
-    variants = [("library (direct grads + fused Adam)", True, True),
-                ("autograd + fused Adam", False, True),
-                ("direct grads + foreach Adam", True, False),
-                ("autograd + foreach Adam (textbook)", False, False)]
+    variants = [("library (fused gradient + Adam kernel)", True, True, True),
+                ("in-place grads + fused Adam", True, True, False),
+                ("autograd + fused Adam", False, True, False),
+                ("in-place grads + foreach Adam", True, False, False),
+                ("autograd + foreach Adam (textbook)", False, False, False)]
     summary = {}
     kinds = ("zero", "kl") if args.kind == "both" else (args.kind,)
     for kind in kinds:
         print(f"JMVAE-{kind}")
         best = {}
         for _ in range(reps):  # alternate the variants; keep each one's fastest repetition
-            for label, direct, fused in variants:
+            for label, direct, fused, kernel in variants:
                 r = time_variant(kind, data, direct=direct, fused=fused, threads=args.threads,
-                                 batch=args.batch, steps=steps, warm=warm)
+                                 batch=args.batch, steps=steps, warm=warm, kernel=kernel)
                 if label not in best or r[0] < best[label][0]:
                     best[label] = r
         lib = variants[0][0]
         ref = best[lib][0]
-        for label, (step, fb, opt, _n) in best.items():
+        for label, (step, fb, opt, _n, _k) in best.items():
             epoch = step * steps_per_epoch
             print(f"  {label:38s} {step * 1e3:7.1f} ms/step (fwd+bwd {fb * 1e3:6.1f}, Adam "
                   f"{opt * 1e3:6.1f})  epoch {epoch:6.1f} s  {args.epochs} epochs "
                   f"{epoch * args.epochs / 60:6.1f} min  x{step / ref:4.2f} of library")
-        step, fb, opt, n_params = summary[kind] = best[lib]
-        total_steps = steps_per_epoch * args.epochs
-        print(f"  parameters {n_params / 1e6:.1f} M; the fused Adam update alone moves "
-              f"{28 * n_params / 1e9:.2f} GB a step (7 x 4 B x params) in {opt * 1e3:.1f} ms "
-              f"({28 * n_params / opt / 1e9:.1f} GB/s): {opt * total_steps / 60:.1f} min over "
-              f"{total_steps} steps; forward + backward add {fb * total_steps / 60:.1f} min")
+        step, fb, opt, n_params, n_kernel = summary[kind] = best[lib]
+        old_step, _fb, old_opt, _n, _k = best[variants[1][0]]
+        print(f"  parameters {n_params / 1e6:.1f} M; torch's fused Adam over all of them moves "
+              f"{28 * n_params / 1e9:.2f} GB a step (7 x 4 B x params) in {old_opt * 1e3:.1f} ms "
+              f"({28 * n_params / old_opt / 1e9:.1f} GB/s)")
+        floor_bytes = 24 * n_kernel + 28 * (n_params - n_kernel)
+        print(f"  library: {n_kernel / 1e6:.1f} M parameters in the kernel (6 x 4 B each: W, m, v "
+              f"read and written once), {(n_params - n_kernel) / 1e6:.1f} M in torch's Adam: "
+              f"{floor_bytes / 1e9:.2f} GB a step of Adam traffic, {floor_bytes / bw * 1e3:.1f} ms at "
+              f"the copy bandwidth; the step is {step * 1e3:.1f} ms (x{step / (floor_bytes / bw):.2f} of "
+              f"that floor), the previous library step {old_step * 1e3:.1f} ms "
+              f"(x{old_step / step:.2f} of this one)")
         n_fit = min(steps, samples // args.batch)
         t_fit = time_fit(kind, data, args.threads, args.batch, n_fit)
         print(f"  JMVAE.fit itself, one epoch of {n_fit} steps: {t_fit * 1e3:.1f} ms/step "
@@ -199,7 +218,8 @@ def main(argv=None):
               f"x{t_fit / step:.2f} of the bare step)")
         other = 1 if args.threads != 1 else 2
         s1 = min(time_variant(kind, data, direct=True, fused=True, threads=other,
-                              batch=args.batch, steps=steps, warm=warm)[0] for _ in range(reps))
+                              batch=args.batch, steps=steps, warm=warm, kernel=True)[0]
+                 for _ in range(reps))
         print(f"  library with {other} thread(s): {s1 * 1e3:.1f} ms/step "
               f"(x{s1 / step:.2f} of {args.threads} threads)")
         print(f"  transform: {time_transform(kind, data, args.threads):.0f} samples/s "
