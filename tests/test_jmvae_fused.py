@@ -37,10 +37,12 @@ def _kernel_case(dtype, K, Kn, n_out=13, n_in=600, seed=0):
 @pytest.mark.parametrize("need_gx, Kn", [(False, 0), (True, 0), (False, 6), (True, 11)])
 @pytest.mark.parametrize("parts", [1, 2, 5])
 @pytest.mark.parametrize("K", [1, 7, 10])
-def test_kernel_matches_numpy_twin(dtype, rtol, need_gx, Kn, parts, K):
-    """600 columns: two full blocks of 256 and a partial one; 13 rows: groups of 8 and 5, tiles
-    of four rows and leftovers; K = 7 and 10 exercise the five-sample tiles and the edges."""
-    W, m, v, g, x, nx = _kernel_case(dtype, K, Kn)
+@pytest.mark.parametrize("n_in", [600, 1100])
+def test_kernel_matches_numpy_twin(dtype, rtol, need_gx, Kn, parts, K, n_in):
+    """600 columns: one block (rows up to 1024 long); 1100: four blocks of 256 and a partial
+    one. 13 rows: groups of 8 and 5, tiles of four rows and leftovers; K = 7 and 10 exercise
+    the five-sample tiles and the edges."""
+    W, m, v, g, x, nx = _kernel_case(dtype, K, Kn, n_in=n_in)
     t = 3.0
     lr, b1, b2, eps = 1e-3, 0.9, 0.999, 1e-8
     step_size, bc2 = lr / (1 - b1 ** t), np.sqrt(1 - b2 ** t)

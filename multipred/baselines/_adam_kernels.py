@@ -10,25 +10,30 @@ For a weight ``W`` (out, in) of ``y = x @ W.T + b``, minibatch ``x`` (K, in) and
    of ``torch.optim.Adam(fused=True)``::
 
        m = b1 m + (1 - b1) G ;  v = b2 v + (1 - b2) G^2
-       W = W - step_size * m / (sqrt(v) / bc2_sqrt + eps)
+       W = W - step_size * m / (sqrt(v) * inv_bc2 + eps)
 
-   with ``step_size = lr / (1 - b1^t)`` and ``bc2_sqrt = sqrt(1 - b2^t)`` computed by the caller;
+   with ``step_size = lr / (1 - b1^t)`` and ``inv_bc2 = 1 / sqrt(1 - b2^t)`` computed by the
+   caller in double precision (torch divides by ``sqrt(1 - b2^t)``; a multiply is cheaper and
+   differs by rounding only);
 4. optionally, the *next* step's product ``preT[o, k] = W_new[o] . nx[k]`` (for a first layer,
-   whose next input is known in advance).
+   whose next input is known in advance), while the new row is still in cache.
 
-Each row is done in blocks of ``BLOCK`` columns so that the block of ``W``, ``m`` and ``v`` is read
-from memory once, used by every part while it sits in L1 cache, and written back once: the
-minimum of six passes over the three matrices that an Adam step must make. Plain autograd plus
-``torch.optim.Adam`` makes about ten (the forward and input-gradient products, the gradient's
-write and read, Adam's seven). The rows are split between threads in contiguous ranges, so no two
-threads write the same row; the input gradient is the only sum across rows, hence the per-thread
-parts.
+Blocking. The rows are split between threads in contiguous ranges, so no two threads write the
+same row; the input gradient is the only sum across rows, hence one partial sum per thread.
+Within a thread, ``GROUP`` rows at a time go through the columns in blocks of ``BLOCK`` (one
+block if a row has at most ``WHOLE_ROW`` columns): the block of ``x`` (and of ``nx``, and of the
+thread's input-gradient part) is loaded into cache once for the group, and each row's block of ``W``, ``m`` and ``v`` is read from memory once and
+written back once, which is the minimum of six passes over the three matrices that an Adam step
+must make (plain autograd plus ``torch.optim.Adam`` makes about ten: the products, the gradient's
+write and read, Adam's seven accesses). The sums over the minibatch are register tiles of five
+samples (and, for the input gradient, four rows), so that each load feeds several multiply-adds.
 
-``fastmath`` allows re-association and contraction (the sums over the minibatch and over a
-block), never approximate square roots or reciprocals. Moments that fall below the smallest
-normal number are set to zero, as flush-to-zero does in torch's threads (see
-``multipred.baselines.jmvae._torch``): the kernel's threads may not have that mode, and a moment
-that decays into the subnormal range would otherwise stay there and make every later step slow.
+``fastmath`` allows re-association and contraction, never approximate square roots or
+reciprocals; ``error_model="numpy"`` drops Python's division-by-zero check, which would stop
+the loops from being vectorised. Moments that fall below the smallest normal number are set to
+zero, as flush-to-zero does in torch's threads (see ``multipred.baselines.jmvae._torch``): the
+kernel's threads may not have that mode, and a moment that decays into the subnormal range would
+otherwise stay there and make every later step slow.
 
 :func:`adam_rows_numpy` is the same computation in plain NumPy, the tests' oracle.
 """
@@ -40,6 +45,10 @@ from numba import njit, prange
 
 #: columns of a row handled together (a block of W, m, v and the gradient stays in L1 cache)
 BLOCK = 256
+
+#: rows up to this long are done in one block: fewer, longer loops (measured at the paper's
+#: decoder, 10800 x 1000 with the input gradient: 8.9 ms against 10.6 ms with blocks of 256)
+WHOLE_ROW = 1024
 
 #: rows that go through a column block together (the block of x stays in L1 for all of them)
 GROUP = 8
@@ -165,13 +174,14 @@ def _rows(W, m, v, g, x, step_size, b1, c1, b2, c2, eps, inv_bc2, gxp, nx, preT,
     dt = W.dtype.type
     zero = dt(0.0)
     tiny = dt(np.finfo(W.dtype).tiny)
-    acc = np.empty(BLOCK, W.dtype)
+    block = n_in if n_in <= WHOLE_ROW else BLOCK
+    acc = np.empty(block, W.dtype)
     for q0 in range(r0, r1, GROUP):
         q1 = min(r1, q0 + GROUP)
         if has_next:
             preT[q0:q1, :] = zero
-        for j0 in range(0, n_in, BLOCK):
-            j1 = min(n_in, j0 + BLOCK)
+        for j0 in range(0, n_in, block):
+            j1 = min(n_in, j0 + block)
             nb = j1 - j0
             if need_gx:  # from the old weights of the group, before any of them is updated
                 _gx_block(gxp, g, W, q0, q1, j0, j1)
