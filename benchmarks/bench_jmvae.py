@@ -205,12 +205,13 @@ def main(argv=None):
               f"{28 * n_params / 1e9:.2f} GB a step (7 x 4 B x params) in {old_opt * 1e3:.1f} ms "
               f"({28 * n_params / old_opt / 1e9:.1f} GB/s)")
         floor_bytes = 24 * n_kernel + 28 * (n_params - n_kernel)
+        rate = max(bw, 28 * n_params / old_opt)  # the faster of a copy and torch's own Adam
         print(f"  library: {n_kernel / 1e6:.1f} M parameters in the kernel (6 x 4 B each: W, m, v "
               f"read and written once), {(n_params - n_kernel) / 1e6:.1f} M in torch's Adam: "
-              f"{floor_bytes / 1e9:.2f} GB a step of Adam traffic, {floor_bytes / bw * 1e3:.1f} ms at "
-              f"the copy bandwidth; the step is {step * 1e3:.1f} ms (x{step / (floor_bytes / bw):.2f} of "
-              f"that floor), the previous library step {old_step * 1e3:.1f} ms "
-              f"(x{old_step / step:.2f} of this one)")
+              f"{floor_bytes / 1e9:.2f} GB a step of Adam traffic, {floor_bytes / rate * 1e3:.1f} "
+              f"ms at {rate / 1e9:.1f} GB/s (the faster of the copy and torch's Adam above); the "
+              f"step is {step * 1e3:.1f} ms (x{step * rate / floor_bytes:.2f} of that floor), the "
+              f"previous library step {old_step * 1e3:.1f} ms (x{old_step / step:.2f} of this one)")
         n_fit = min(steps, samples // args.batch)
         t_fit = time_fit(kind, data, args.threads, args.batch, n_fit)
         print(f"  JMVAE.fit itself, one epoch of {n_fit} steps: {t_fit * 1e3:.1f} ms/step "
