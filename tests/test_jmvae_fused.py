@@ -256,3 +256,26 @@ def test_fused_mode_needs_plain_adam():
     assert net.set_fused_adam(plain, None) == []
     net.set_direct(False)
     assert all(layer.fused is None for layer in net.linears())
+
+
+def test_fused_kernel_uses_the_models_thread_count(data, monkeypatch):
+    import numba
+
+    parts = []
+    real = nets.adam_rows
+
+    def recording(*args):
+        parts.append((args[-1], numba.get_num_threads()))
+        return real(*args)
+
+    monkeypatch.setattr(nets, "adam_rows", recording)
+    before = numba.get_num_threads()
+    one = JMVAE(kind="zero", dtype="float64", **{**SMALL, "n_threads": 1})
+    one.fused_update_min = 1
+    one.fit(data, epochs=1, progress=False)
+    assert parts and all(p == (1, 1) for p in parts)
+    assert numba.get_num_threads() == before
+    two = JMVAE(kind="zero", dtype="float64", **SMALL)
+    two.fused_update_min = 1
+    two.fit(data, epochs=1, progress=False)
+    np.testing.assert_allclose(two.transform(data), one.transform(data), rtol=1e-9, atol=1e-12)

@@ -27,6 +27,7 @@ magnifies for gradients that are zero up to rounding (see docs/jmvae.md).
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from itertools import pairwise
 
 import numba
@@ -109,6 +110,19 @@ class Linear(nn.Linear):
         return self.fused.update(self.weight, g, x, need_gx)
 
 
+@contextmanager
+def _numba_threads():
+    """Run the block with as many Numba threads as torch may use (``JMVAE.n_threads``, which
+    ``fit`` applies to torch), at most Numba's pool; yields that count, then restores Numba's."""
+    n = max(1, min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS))
+    old = numba.get_num_threads()
+    numba.set_num_threads(n)
+    try:
+        yield n
+    finally:
+        numba.set_num_threads(old)
+
+
 class _AdamInBackward:
     """Adam's update of one weight matrix inside the backward pass (module docstring).
 
@@ -137,7 +151,8 @@ class _AdamInBackward:
             return F.linear(x, weight, bias)
         xa = np.ascontiguousarray(x.detach().numpy())
         out = np.empty((x.shape[0], weight.shape[0]), dtype=xa.dtype)
-        rowdot(xa, weight.detach().numpy(), out)
+        with _numba_threads():
+            rowdot(xa, weight.detach().numpy(), out)
         return torch.add(torch.from_numpy(out), bias)
 
     def state(self, weight):
@@ -162,24 +177,20 @@ class _AdamInBackward:
         W = weight.detach().numpy()
         dt = W.dtype.type
         n_out, n_in = W.shape
-        parts = max(1, min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS))
-        gx_parts = np.empty((parts if need_gx else 0, g.shape[0], n_in), W.dtype)
         nx, self.next_x, self._pre = self.next_x, None, None
-        nxa = np.empty((0, n_in), W.dtype) if nx is None else nx.detach().numpy()
+        nxa = (np.empty((0, n_in), W.dtype) if nx is None
+               else np.ascontiguousarray(nx.detach().numpy()))
         preT = np.empty((n_out, nxa.shape[0]), W.dtype)
-        old = numba.get_num_threads()
-        numba.set_num_threads(parts)  # as many threads as torch is allowed (JMVAE.n_threads)
-        try:
+        with _numba_threads() as parts:
+            gx_parts = np.empty((parts if need_gx else 0, g.shape[0], n_in), W.dtype)
             adam_rows(W, st["exp_avg"].numpy(), st["exp_avg_sq"].numpy(),
                       np.ascontiguousarray(g.detach().numpy()),
                       np.ascontiguousarray(x.detach().numpy()),
                       dt(group["lr"] / (1.0 - beta1 ** t)), dt(beta1), dt(1.0 - beta1),
-                      dt(beta2), dt(1.0 - beta2), dt(group["eps"]), dt(1.0 / math.sqrt(1.0 - beta2 ** t)), gx_parts, nxa,
-                      preT, parts)
-        finally:
-            numba.set_num_threads(old)
+                      dt(beta2), dt(1.0 - beta2), dt(group["eps"]),
+                      dt(1.0 / math.sqrt(1.0 - beta2 ** t)), gx_parts, nxa, preT, parts)
         if nx is not None:
-            self._pre = (weight._version, nx, torch.from_numpy(preT.T))
+            self._pre = (weight._version, nx, torch.from_numpy(np.ascontiguousarray(preT.T)))
         return torch.from_numpy(gx_parts.sum(0)) if need_gx else None
 
 
