@@ -279,3 +279,14 @@ def test_fused_kernel_uses_the_models_thread_count(data, monkeypatch):
     two.fused_update_min = 1
     two.fit(data, epochs=1, progress=False)
     np.testing.assert_allclose(two.transform(data), one.transform(data), rtol=1e-9, atol=1e-12)
+
+
+def test_fused_kernel_only_for_small_minibatches(data, monkeypatch):
+    calls = _count_kernel_calls(monkeypatch)
+    m = JMVAE(kind="zero", **SMALL)
+    m.fused_update_min = 1
+    m.fit(data, epochs=1, batch_size=m.fused_max_batch + 1, progress=False)
+    assert calls == []  # above the limit: torch's Adam for everything
+    assert all(layer.fused is None for layer in m._net.linears())
+    m.fit(data, epochs=1, batch_size=m.fused_max_batch, progress=False)
+    assert calls

@@ -193,17 +193,22 @@ class JMVAE:
 
     Notes
     -----
-    In ``fit``, every weight with at least ``fused_update_min`` entries (a class attribute,
-    default ``2**20``: at the paper's sizes the three 10800 x 1000 matrices) is updated inside the
-    backward pass by a Numba kernel that fuses its gradient with its Adam update (see
-    ``multipred.baselines._jmvae_nets``); set it to None on the class or an instance to use
-    torch's Adam for every parameter. Both paths run the same Adam on the same state: in float64
+    In ``fit`` with minibatches of at most ``fused_max_batch`` samples (a class attribute,
+    default 12), every weight with at least ``fused_update_min`` entries (default ``2**20``: at
+    the paper's sizes the three 10800 x 1000 matrices) is updated inside the backward pass by a
+    Numba kernel that fuses its gradient with its Adam update (see
+    ``multipred.baselines._jmvae_nets``); set ``fused_update_min`` to None on the class or an
+    instance to use torch's Adam for every parameter. Both paths run the same Adam on the same state: in float64
     they agree to about 1e-16 after a few steps; in float32 they differ by rounding, and a seed's
     model is reproducible on one path, not across the two.
     """
 
     #: weights with at least this many entries get the fused gradient + Adam kernel; None: none
     fused_update_min: int | None = 1 << 20
+    #: ... but only for minibatches of at most this many samples: the kernel's arithmetic grows
+    #: with the batch while BLAS gets more efficient (JMVAE-kl at the paper's sizes, paired:
+    #: 1.27x at batch 10, 0.97x at 16, 0.75x at 32, 0.64x at 100)
+    fused_max_batch: int = 12
 
     def __init__(self, kind: str = "kl", modalities: dict | None = None, latent: int = 100,
                  alpha: float = 0.1, likelihoods: dict | None = None, gaussian_var: float = 0.5,
@@ -347,7 +352,8 @@ class JMVAE:
             self._order_rng = np.random.default_rng(self.seed + 2)
         net.train()
         net.set_direct(True)
-        net.set_fused_adam(self._opt, self.fused_update_min)
+        small = batch_size <= self.fused_max_batch  # where the kernel beats BLAS + torch's Adam
+        net.set_fused_adam(self._opt, self.fused_update_min if small else None)
         snapshot = _Snapshot()
         bar = progress(range(epochs), enable=show, desc=f"JMVAE-{self.kind}", unit="epoch")
         try:
