@@ -63,29 +63,29 @@ def _grad_block(acc, g, x, o, j0, j1):
     nb = j1 - j0
     k = 0
     first = True
-    while k < K:
-        n = min(5, K - k)
+    while k + 5 <= K:
+        s0, s1, s2, s3, s4 = g[k, o], g[k + 1, o], g[k + 2, o], g[k + 3, o], g[k + 4, o]
+        x0, x1, x2, x3, x4 = (x[k, j0:j1], x[k + 1, j0:j1], x[k + 2, j0:j1], x[k + 3, j0:j1],
+                              x[k + 4, j0:j1])
+        if first:
+            for j in range(nb):
+                acc[j] = s0 * x0[j] + s1 * x1[j] + s2 * x2[j] + s3 * x3[j] + s4 * x4[j]
+        else:
+            for j in range(nb):
+                acc[j] += s0 * x0[j] + s1 * x1[j] + s2 * x2[j] + s3 * x3[j] + s4 * x4[j]
+        first = False
+        k += 5
+    while k < K:  # the samples left over, one at a time
         s0 = g[k, o]
         x0 = x[k, j0:j1]
-        if n == 5:
-            s1, s2, s3, s4 = g[k + 1, o], g[k + 2, o], g[k + 3, o], g[k + 4, o]
-            x1, x2, x3, x4 = x[k + 1, j0:j1], x[k + 2, j0:j1], x[k + 3, j0:j1], x[k + 4, j0:j1]
-            if first:
-                for j in range(nb):
-                    acc[j] = s0 * x0[j] + s1 * x1[j] + s2 * x2[j] + s3 * x3[j] + s4 * x4[j]
-            else:
-                for j in range(nb):
-                    acc[j] += s0 * x0[j] + s1 * x1[j] + s2 * x2[j] + s3 * x3[j] + s4 * x4[j]
+        if first:
+            for j in range(nb):
+                acc[j] = s0 * x0[j]
         else:
-            n = 1
-            if first:
-                for j in range(nb):
-                    acc[j] = s0 * x0[j]
-            else:
-                for j in range(nb):
-                    acc[j] += s0 * x0[j]
+            for j in range(nb):
+                acc[j] += s0 * x0[j]
         first = False
-        k += n
+        k += 1
 
 
 @njit(cache=True, fastmath=_FASTMATH, error_model="numpy", boundscheck=False)
@@ -212,8 +212,8 @@ def adam_rows(W, m, v, g, x, step_size, b1, c1, b2, c2, eps, inv_bc2, gx_parts, 
     partial input gradient per thread range (zeroed here; P = 0 skips the input gradient),
     ``nx`` (Kn, in) and ``preT`` (out, Kn) the next product (Kn = 0 skips it). The scalars must
     have ``W``'s dtype; ``c1 = 1 - b1`` and ``c2 = 1 - b2`` are rounded from double precision
-    (in float32, ``1 - float32(0.999)`` is 4.7e-5 away from 0.001). All arrays C-contiguous. ``parts``: how many contiguous row ranges
-    (one per thread: ``numba.get_num_threads()``).
+    (in float32, ``1 - float32(0.999)`` is 4.7e-5 away from 0.001). All arrays C-contiguous.
+    ``parts``: how many contiguous row ranges (one per thread: ``numba.get_num_threads()``).
     """
     n_out = W.shape[0]
     P = gx_parts.shape[0]

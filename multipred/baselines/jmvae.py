@@ -198,9 +198,9 @@ class JMVAE:
     the paper's sizes the three 10800 x 1000 matrices) is updated inside the backward pass by a
     Numba kernel that fuses its gradient with its Adam update (see
     ``multipred.baselines._jmvae_nets``); set ``fused_update_min`` to None on the class or an
-    instance to use torch's Adam for every parameter. Both paths run the same Adam on the same state: in float64
-    they agree to about 1e-16 after a few steps; in float32 they differ by rounding, and a seed's
-    model is reproducible on one path, not across the two.
+    instance to use torch's Adam for every parameter. Both paths run the same Adam on the same
+    state: in float64 they agree to about 1e-16 after a few steps; in float32 they differ by
+    rounding, and a seed's model is reproducible on one path, not across the two.
     """
 
     #: weights with at least this many entries get the fused gradient + Adam kernel; None: none
