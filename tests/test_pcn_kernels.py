@@ -158,16 +158,18 @@ def _fused_inputs(dtype, shape, seed):
             rng.standard_normal((B, K)).astype(dtype), rng.standard_normal((B, K)).astype(dtype))
 
 
+@pytest.mark.parametrize("samples", [5, 2])
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 @pytest.mark.parametrize("shape", FUSED_SHAPES)
-def test_cause_pass(dtype, shape):
+def test_cause_pass(dtype, shape, samples):
     from multipred.pcn import _fused_kernels
     B, K, J = shape
     W, dd, c, e_above = _fused_inputs(dtype, shape, B + K + J)
     outs = []
     for fn in (_fused_kernels.cause_pass, _numpy_ops.cause_pass):
         cc, back, a = c.copy(), np.empty((B, K), dtype), np.empty((B, J), dtype)
-        fn(W, dd, cc, dtype(0.05), e_above, back, a, np.empty((4, B, J), dtype))
+        args = (W, dd, cc, dtype(0.05), e_above, back, a, np.empty((4, B, J), dtype))
+        fn(*args, samples) if fn is _fused_kernels.cause_pass else fn(*args)
         outs.append((cc, back, a))
     (c1, b1, a1), (c2, b2, a2) = outs
     assert b1.dtype == c1.dtype == a1.dtype == dtype
@@ -179,9 +181,10 @@ def test_cause_pass(dtype, shape):
     assert np.allclose(a2, c2 @ W, atol=1e-4)
 
 
+@pytest.mark.parametrize("samples", [5, 2])
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 @pytest.mark.parametrize("shape", FUSED_SHAPES)
-def test_rank_forward_and_forward_rows(dtype, shape):
+def test_rank_forward_and_forward_rows(dtype, shape, samples):
     from multipred.pcn import _fused_kernels
     B, K, J = shape
     W, dd, c, c_next = _fused_inputs(dtype, shape, 7 * B + K + J)
@@ -190,7 +193,7 @@ def test_rank_forward_and_forward_rows(dtype, shape):
     a1 = np.empty((c_next.shape[0], J), dtype)
     a2 = np.empty_like(a1)
     parts = np.empty((4, c_next.shape[0], J), dtype)
-    _fused_kernels.rank_forward(W1, dtype(0.3), c, dd, c_next, a1, parts)
+    _fused_kernels.rank_forward(W1, dtype(0.3), c, dd, c_next, a1, parts, samples)
     _numpy_ops.rank_forward(W2, dtype(0.3), c, dd, c_next, a2)
     assert np.allclose(W1, W2, rtol=tol(dtype), atol=10 * tol(dtype) * max(1, B))
     assert np.allclose(W2, W + 0.3 * c.T @ dd, atol=1e-4)
@@ -198,9 +201,35 @@ def test_rank_forward_and_forward_rows(dtype, shape):
     assert np.all(np.abs(a1 - a2) <= 10 * big)
     assert np.allclose(a2, c_next @ W2, atol=1e-3)
     f1, f2 = np.empty_like(a1), np.empty_like(a1)
-    _fused_kernels.forward_rows(c_next, W2, f1, parts)
+    _fused_kernels.forward_rows(c_next, W2, f1, parts, samples)
     _numpy_ops.forward_rows(c_next, W2, f2)
     assert np.all(np.abs(f1 - f2) <= 10 * big)
+
+
+def test_fused_tiles_agree_and_bad_tile_is_refused():
+    """Both register tiles give the same bits (the same summation order per element), and
+    a tile height the kernels do not have is refused instead of computing garbage."""
+    from multipred.pcn import _fused_kernels
+    W, dd, c, e_above = _fused_inputs(np.float32, (10, 41, 700), 3)
+    res = []
+    for samples in (5, 2):
+        cc, back, a = c.copy(), np.empty((10, 41), np.float32), np.empty((10, 700), np.float32)
+        _fused_kernels.cause_pass(W, dd, cc, np.float32(0.1), e_above, back, a,
+                                  np.empty((4, 10, 700), np.float32), samples)
+        res.append((cc, back, a))
+    for x, y in zip(*res):
+        assert np.array_equal(x, y)
+    parts = np.empty((4, 10, 700), np.float32)
+    with pytest.raises(ValueError, match="must be 5 or 2"):
+        _fused_kernels.forward_rows(c, W, np.empty((10, 700), np.float32), parts, 3)
+    assert _fused_kernels.SAMPLES in (5, 2)
+
+
+def test_vector_registers_from_features():
+    from multipred.pcn._cpu import vector_registers
+    assert vector_registers({"avx2", "fma", "avx512f", "avx512vl"}) == 32
+    assert vector_registers({"avx2", "fma"}) == 16
+    assert vector_registers(set()) == 16
 
 
 def test_fused_results_do_not_depend_on_threads():

@@ -36,12 +36,17 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from multipred.pcn._cpu import VECTOR_REGISTERS
 from multipred.pcn._kernels import FASTMATH, _rank_row
 
 #: rows of W per block (kept in L2 between the dot products and the accumulation)
 ROWS = 10
 #: pieces the rows are cut into (threads share them; the result is independent of threads)
 CHUNKS = 4
+#: samples per register tile (with 5 rows of ``W``): 5 x 5 needs 31 vector registers, which
+#: AVX-512 CPUs have (also for 256-bit code); with AVX2's 16 registers that tile spills, and
+#: 2 samples x 5 rows (13 registers in the dot products, 16 in the accumulation) is used
+SAMPLES = 5 if VECTOR_REGISTERS >= 32 else 2
 
 
 @njit(cache=True, boundscheck=False, inline="always")
@@ -57,8 +62,9 @@ def _axpy5(C, W, k, part, s0, s1):
     Per vector of columns 5 loads of ``W`` and 5 loads and stores of ``part`` feed 25
     multiply-adds, with the 25 coefficients in registers. (8 rows x 5 samples touches ``part``
     less often, but 17 of its 40 coefficients are reloaded from the stack; with the dot products'
-    5 x 5 tile this one was faster, docs/pcn.md, "Sixth run".) Fewer than 5 samples (leftovers,
-    the online step's single sample) go one at a time with the same 5 rows.
+    5 x 5 tile this one was faster, docs/pcn.md, "Sixth run".) Exactly 2 samples (the AVX2 tile,
+    :data:`SAMPLES`): 10 coefficients, 5 values of ``W`` and one sum, 16 registers. Other counts
+    (leftovers, the online step's single sample) go one at a time with the same 5 rows.
     """
     J = W.shape[1]
     w0, w1, w2, w3, w4 = W[k], W[k + 1], W[k + 2], W[k + 3], W[k + 4]
@@ -76,6 +82,14 @@ def _axpy5(C, W, k, part, s0, s1):
             p2[j] += c0 * x0 + c1 * x1 + c2 * x2 + c3 * x3 + c4 * x4
             p3[j] += d0 * x0 + d1 * x1 + d2 * x2 + d3 * x3 + d4 * x4
             p4[j] += e0 * x0 + e1 * x1 + e2 * x2 + e3 * x3 + e4 * x4
+    elif s1 - s0 == 2:
+        p0, p1 = part[s0], part[s0 + 1]
+        a0, a1, a2, a3, a4 = _coef5(C, s0, k)
+        b0, b1, b2, b3, b4 = _coef5(C, s0 + 1, k)
+        for j in range(J):
+            x0, x1, x2, x3, x4 = w0[j], w1[j], w2[j], w3[j], w4[j]
+            p0[j] += a0 * x0 + a1 * x1 + a2 * x2 + a3 * x3 + a4 * x4
+            p1[j] += b0 * x0 + b1 * x1 + b2 * x2 + b3 * x3 + b4 * x4
     else:
         for b in range(s0, s1):
             pb = part[b]
@@ -85,17 +99,18 @@ def _axpy5(C, W, k, part, s0, s1):
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False, inline="always")
-def _axpy_rows(C, W, k0, k1, part):
+def _axpy_rows(C, W, k0, k1, part, samples):
     """``part += C[:, k0:k1] @ W[k0:k1, :]``.
 
-    Register tile: 5 rows of ``W`` x 5 samples over whole rows (:func:`_axpy5`); the rows left
-    over after the last group of 5 (only at the end of a piece) go one at a time.
+    Register tile: 5 rows of ``W`` x ``samples`` samples (5 or 2) over whole rows
+    (:func:`_axpy5`); the rows left over after the last group of 5 (only at the end of a piece)
+    go one at a time.
     """
     B = C.shape[0]
     k = k0
     while k + 5 <= k1:
-        for b in range(0, B, 5):
-            _axpy5(C, W, k, part, b, min(B, b + 5))
+        for b in range(0, B, samples):
+            _axpy5(C, W, k, part, b, min(B, b + samples))
         k += 5
     while k < k1:
         w0 = W[k]
@@ -169,6 +184,37 @@ def _dot5x5(A, M, out, b, k):
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False, inline="always")
+def _dot2x5(A, M, out, b, k):
+    """``out[b:b+2, k:k+5] = A[b:b+2] @ M[k:k+5].T``: the AVX2 tile (10 sums, 2 values of ``A``
+    and one of ``M``: 13 of the 16 vector registers)."""
+    zero = np.zeros(1, dtype=out.dtype)[0]
+    a0, a1 = A[b], A[b + 1]
+    m0, m1, m2, m3, m4 = M[k], M[k + 1], M[k + 2], M[k + 3], M[k + 4]
+    s00 = s01 = s10 = s11 = s20 = s21 = s30 = s31 = s40 = s41 = zero
+    for j in range(A.shape[1]):
+        v0, v1 = a0[j], a1[j]
+        x = m0[j]
+        s00 += v0 * x
+        s01 += v1 * x
+        x = m1[j]
+        s10 += v0 * x
+        s11 += v1 * x
+        x = m2[j]
+        s20 += v0 * x
+        s21 += v1 * x
+        x = m3[j]
+        s30 += v0 * x
+        s31 += v1 * x
+        x = m4[j]
+        s40 += v0 * x
+        s41 += v1 * x
+    out[b, k], out[b, k + 1], out[b, k + 2], out[b, k + 3], out[b, k + 4] = \
+        s00, s10, s20, s30, s40
+    out[b + 1, k], out[b + 1, k + 1], out[b + 1, k + 2], out[b + 1, k + 3], out[b + 1, k + 4] = \
+        s01, s11, s21, s31, s41
+
+
+@njit(cache=True, fastmath=FASTMATH, boundscheck=False, inline="always")
 def _dot1x5(A, M, out, b, k):
     """``out[b, k:k+5] = M[k:k+5] @ A[b]`` (a leftover sample, or the online step's one)."""
     zero = np.zeros(1, dtype=out.dtype)[0]
@@ -196,18 +242,22 @@ def _dot1x1(A, M, out, b, k):
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False, inline="always")
-def _dots_rows(A, M, out, k0, k1):
+def _dots_rows(A, M, out, k0, k1, samples):
     """``out[:, k] = A @ M[k].T`` for ``k0 <= k < k1``.
 
-    Tiles of 5 samples x 5 rows (:func:`_dot5x5`) over whole rows; leftover samples go one at
-    a time, 5 rows at once, and leftover rows one at a time.
+    Tiles of ``samples`` (5 or 2) samples x 5 rows (:func:`_dot5x5`, :func:`_dot2x5`) over
+    whole rows; leftover samples go one at a time, 5 rows at once, and leftover rows one at a
+    time.
     """
     B = A.shape[0]
-    B5 = (B // 5) * 5
+    B5 = (B // samples) * samples
     k5 = k0 + ((k1 - k0) // 5) * 5
-    for b in range(0, B5, 5):
+    for b in range(0, B5, samples):
         for k in range(k0, k5, 5):
-            _dot5x5(A, M, out, b, k)
+            if samples == 5:
+                _dot5x5(A, M, out, b, k)
+            else:
+                _dot2x5(A, M, out, b, k)
     for b in range(B5, B):
         for k in range(k0, k5, 5):
             _dot1x5(A, M, out, b, k)
@@ -235,12 +285,16 @@ def _sum_parts(parts, out):
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=True, boundscheck=False)
-def cause_pass(W, dd, c, lr, e_above, back, a_next, parts):
+def cause_pass(W, dd, c, lr, e_above, back, a_next, parts, samples=SAMPLES):
     """One layer's share of an inference step, reading ``W`` once.
 
     ``back = dd @ W.T``; ``c <- c - lr (2 e_above - 2 back)`` in place; ``a_next = c @ W`` with
     the moved causes. ``parts`` ``(CHUNKS, B, J)`` is scratch for the per-piece partial sums.
+    ``samples`` (5 or 2) is the register tile's height, :data:`SAMPLES` for this CPU by default
+    (the results agree to float32 rounding either way; tests run both).
     """
+    if samples != 5 and samples != 2:
+        raise ValueError("samples (the register tile's height) must be 5 or 2")
     K = W.shape[0]
     two = 2.0
     n_chunks = parts.shape[0]
@@ -250,17 +304,19 @@ def cause_pass(W, dd, c, lr, e_above, back, a_next, parts):
         r0, r1 = _chunk(K, ch, n_chunks)
         for k0 in range(r0, r1, ROWS):
             k1 = min(r1, k0 + ROWS)
-            _dots_rows(dd, W, back, k0, k1)
+            _dots_rows(dd, W, back, k0, k1, samples)
             for b in range(c.shape[0]):
                 for k in range(k0, k1):
                     c[b, k] -= lr * (two * e_above[b, k] - two * back[b, k])
-            _axpy_rows(c, W, k0, k1, part)
+            _axpy_rows(c, W, k0, k1, part, samples)
     _sum_parts(parts, a_next)
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=True, boundscheck=False)
-def rank_forward(W, alpha, c, dd, c_next, a_next, parts):
+def rank_forward(W, alpha, c, dd, c_next, a_next, parts, samples=SAMPLES):
     """``W += alpha c.T @ dd`` in place, then ``a_next = c_next @ W`` (the updated ``W``)."""
+    if samples != 5 and samples != 2:
+        raise ValueError("samples (the register tile's height) must be 5 or 2")
     K = W.shape[0]
     n_chunks = parts.shape[0]
     for ch in prange(n_chunks):
@@ -271,13 +327,15 @@ def rank_forward(W, alpha, c, dd, c_next, a_next, parts):
             k1 = min(r1, k0 + ROWS)
             for k in range(k0, k1):
                 _rank_row(W[k], alpha, c, dd, k)
-            _axpy_rows(c_next, W, k0, k1, part)
+            _axpy_rows(c_next, W, k0, k1, part, samples)
     _sum_parts(parts, a_next)
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=True, boundscheck=False)
-def forward_rows(c, W, a, parts):
+def forward_rows(c, W, a, parts, samples=SAMPLES):
     """``a = c @ W`` by rows of ``W`` (no transposed copy)."""
+    if samples != 5 and samples != 2:
+        raise ValueError("samples (the register tile's height) must be 5 or 2")
     K = W.shape[0]
     n_chunks = parts.shape[0]
     for ch in prange(n_chunks):
@@ -285,5 +343,5 @@ def forward_rows(c, W, a, parts):
         part[:, :] = 0
         r0, r1 = _chunk(K, ch, n_chunks)
         for k0 in range(r0, r1, ROWS):
-            _axpy_rows(c, W, k0, min(r1, k0 + ROWS), part)
+            _axpy_rows(c, W, k0, min(r1, k0 + ROWS), part, samples)
     _sum_parts(parts, a)
