@@ -16,7 +16,8 @@ def tol(dtype):
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 @pytest.mark.parametrize("shape", SHAPES)
 @pytest.mark.parametrize("accumulate", [False, True])
-def test_rowdot(dtype, shape, accumulate):
+@pytest.mark.parametrize("wide", [True, False])
+def test_rowdot(dtype, shape, accumulate, wide):
     B, J, K = shape
     rng = np.random.default_rng(B * 100 + J + K)
     A = rng.standard_normal((B, J)).astype(dtype)
@@ -24,11 +25,12 @@ def test_rowdot(dtype, shape, accumulate):
     start = rng.standard_normal((B, K)).astype(dtype)
     o1, o2 = start.copy(), start.copy()
     o3 = start.copy()
-    _kernels.rowdot(A, M, o1, accumulate, 3)
-    _kernels.rowdot_serial(A, M, o3, accumulate)
+    _kernels.rowdot(A, M, o1, accumulate, 3, wide)
+    _kernels.rowdot_serial(A, M, o3, accumulate, not wide)
     _numpy_ops.rowdot(A, M, o2, accumulate)
     assert o1.dtype == dtype
-    assert np.array_equal(o1, o3)  # threads split rows of M: no change in the arithmetic
+    # threads split rows of M, and the two tiles sum in the same order: the same bits
+    assert np.array_equal(o1, o3)
     scale = np.abs(A).sum(axis=1)[:, None] * np.abs(M).max() + np.abs(start)
     assert np.all(np.abs(o1 - o2) <= tol(dtype) * scale)
 
@@ -226,7 +228,7 @@ def test_fused_tiles_agree_and_bad_tile_is_refused():
 
 
 def test_vector_registers_from_features():
-    from multipred.pcn._cpu import vector_registers
+    from multipred._cpu import vector_registers
     assert vector_registers({"avx2", "fma", "avx512f", "avx512vl"}) == 32
     assert vector_registers({"avx2", "fma"}) == 16
     assert vector_registers(set()) == 16

@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from multipred.pcn._cpu import VECTOR_REGISTERS
+from multipred._cpu import VECTOR_REGISTERS
 from multipred.pcn._kernels import FASTMATH, _rank_row
 
 #: rows of W per block (kept in L2 between the dot products and the accumulation)

@@ -2,7 +2,8 @@
 
 ``rowdot`` is the small-batch matrix product ``A @ M.T`` for C-contiguous ``A`` (batch, J) and
 ``M`` (K, J): every output element is a dot product over a contiguous row, computed for a tile of
-10 samples x 2 rows of ``M`` at once (then 5 x 2, then single samples) so that each loaded
+10 samples x 2 rows of ``M`` at once (then 5 x 2, then single samples; on CPUs with 16 vector
+registers 5 x 2 from the start, :data:`WIDE`) so that each loaded
 element of ``M`` feeds ten multiply-adds, with ``J`` split into blocks that keep the sample
 tile in L1 cache. The rows of ``M`` are divided between threads (``prange``), so threads never write the same output.
 At minibatch 10 this beats OpenBLAS, whose small-m GEMM path is slow here (see
@@ -18,19 +19,27 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from multipred._cpu import VECTOR_REGISTERS
+
 #: LLVM fast-math flags: re-association and contraction, never "no NaNs" / "no infs"
 FASTMATH = {"reassoc", "contract", "nsz", "arcp"}
 
 #: columns per block in rowdot (a tile of 10 samples x BLOCK floats stays in L1)
 BLOCK = 1024
 
+#: rowdot's widest tile, 10 samples x 2 rows, keeps 20 sums and 2 values of ``M`` in vector
+#: registers: with AVX-512's 32 it is the fastest, with AVX2's 16 it spills and the 5 x 2 tile
+#: is faster (one pass over ``M`` at minibatch 10: docs/pcn.md, "An AVX2 machine")
+WIDE = VECTOR_REGISTERS >= 32
+
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False, inline="always")
-def _rowdot_pairs(A, M, out, p0, p1, accumulate):
-    """``rowdot`` for the rows ``2 p0 .. 2 p1 - 1`` of ``M`` (one thread's share)."""
+def _rowdot_pairs(A, M, out, p0, p1, accumulate, wide):
+    """``rowdot`` for the rows ``2 p0 .. 2 p1 - 1`` of ``M`` (one thread's share); ``wide``:
+    use the 10-sample tile (else 5-sample tiles only)."""
     B, J = A.shape
     zero = np.zeros(1, dtype=out.dtype)[0]
-    B10 = (B // 10) * 10
+    B10 = (B // 10) * 10 if wide else 0
     B5 = B10 + ((B - B10) // 5) * 5
     if not accumulate:
         for b in range(B):
@@ -176,25 +185,26 @@ def _rowdot_last(A, M, out, accumulate):
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=True, boundscheck=False)
-def rowdot(A, M, out, accumulate=False, n_chunks=64):
+def rowdot(A, M, out, accumulate=False, n_chunks=64, wide=WIDE):
     """``out[b, k] (+)= sum_j A[b, j] * M[k, j]`` (``A @ M.T``), rows of ``M`` over threads.
 
     The rows are cut into ``n_chunks`` contiguous pieces (best: the number of threads, so
-    that each thread reads the sample tile once).
+    that each thread reads the sample tile once). ``wide``: whether tiles of 10 samples are
+    used (:data:`WIDE`, from this CPU's vector registers; the same bits either way).
     """
     n_pairs = M.shape[0] // 2
     n_chunks = max(1, min(n_pairs, n_chunks))
     for ch in prange(n_chunks):
         _rowdot_pairs(A, M, out, (n_pairs * ch) // n_chunks, (n_pairs * (ch + 1)) // n_chunks,
-                      accumulate)
+                      accumulate, wide)
     _rowdot_last(A, M, out, accumulate)
     return out
 
 
 @njit(cache=True, fastmath=FASTMATH, boundscheck=False)
-def rowdot_serial(A, M, out, accumulate=False):
+def rowdot_serial(A, M, out, accumulate=False, wide=WIDE):
     """:func:`rowdot` on the calling thread (for products too small to share)."""
-    _rowdot_pairs(A, M, out, 0, M.shape[0] // 2, accumulate)
+    _rowdot_pairs(A, M, out, 0, M.shape[0] // 2, accumulate, wide)
     _rowdot_last(A, M, out, accumulate)
     return out
 

@@ -1,7 +1,7 @@
 """What the CPU that Numba compiles for offers the kernels: the number of vector registers.
 
-The register tiles of the fused kernels (``_fused_kernels``) hold up to 31 vectors at once.
-CPUs with AVX-512 have 32 vector registers (also for 256-bit code, through AVX-512VL); AVX2
+The register tiles of MultiPredNet's fused kernels (``multipred.pcn._fused_kernels``) hold up to
+31 vectors at once. CPUs with AVX-512 have 32 vector registers (also for 256-bit code, through AVX-512VL); AVX2
 CPUs without it (AMD Zen 1-3, many small and older Intel parts) have 16, and the large tile
 spills to the stack there. Numba compiles for the host unless ``NUMBA_CPU_NAME`` /
 ``NUMBA_CPU_FEATURES`` say otherwise, so this module reads the same setting.
