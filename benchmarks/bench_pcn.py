@@ -257,6 +257,11 @@ def main(argv=None):
         print("  float32 FMA peak on registers (benchmarks/fma_peak.py), all cores: "
               + ", ".join(f"{fma[w]:.0f} GFLOP/s at {w} bits" for w in sorted(fma))
               + "; Numba's LLVM compiles the kernels to 256-bit vectors")
+    from multipred._cpu import VECTOR_REGISTERS
+    from multipred.pcn import _fused_kernels, _kernels
+    print(f"  {VECTOR_REGISTERS} vector registers on Numba's target: fused register tiles of "
+          f"{_fused_kernels.SAMPLES} samples x 5 rows, rowdot tiles of "
+          f"{10 if _kernels.WIDE else 5} samples x 2 rows")
 
     # useful work: 2 products (prediction, back-projection) per layer per step, then the
     # final prediction and the weight update per minibatch
