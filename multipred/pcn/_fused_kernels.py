@@ -16,6 +16,12 @@ visual matrix are 432 kB, which stay in the 2 MB L2 cache):
    ``a'``; the five products are summed in registers before ``a'`` is touched, and the 25
    coefficients stay in registers).
 
+The 5 x 5 tiles need 31 vector registers (AVX-512 CPUs, also for 256-bit code). With 16 (AVX2
+without AVX-512) they spill, and both halves use 2 samples x 5 rows instead (:data:`SAMPLES`;
+the same bits, since each output element is summed in the same order). On a CPU with a smaller
+L2 (512 kB on AMD Zen 3) the block, ``dd`` and the partial sums come from L3; column slabs that
+would fit were measured slower there (docs/pcn.md, "A second CPU").
+
 This is an exact reordering of the synchronous step (every gradient of step t comes from the
 state of step t); only the summation order of ``a'`` differs from ``c' @ W``. The rows are cut
 into ``CHUNKS`` pieces that the Numba threads share (``prange``); each piece sums into its own
