@@ -101,6 +101,20 @@ def test_a_seed_folder_with_its_own_stages_is_not_overwritten(tmp_path):
     assert (tmp_path / "out" / "seed-1" / "stages").is_dir()
 
 
+def test_a_copied_seed_says_where_its_arrays_are(tmp_path):
+    """A seed folder as combine copies it (report, metrics, figures; no stage cache): reading
+    its arrays names the reason and the run it came from, not a bare 'no finished stage'."""
+    from multipred.experiments.results import RunResults
+    both = _run(tmp_path / "both", {"seeds": [0, 1], "per_seed": {}})
+    _run(both / "seed-1", _metrics(1))
+    seed = RunResults(both).seed(1)
+    with pytest.raises(FileNotFoundError, match=r"no stage cache here.*--seed 1.*--link"):
+        seed.arrays("multipred")
+    (both / "seed-1" / "stages").mkdir()  # a run with a cache but without that stage
+    with pytest.raises(FileNotFoundError, match="no finished stage 'eval-multipred'"):
+        seed.arrays("multipred")
+
+
 def test_cli_names_the_error_in_one_line(tmp_path, capsys):
     a = _run(tmp_path / "a", _metrics(0))
     b = _run(tmp_path / "b", _metrics(1, settings__pcn__epochs=10))

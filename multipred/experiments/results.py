@@ -33,6 +33,12 @@ class RunResults:
         self.metrics = json.loads((self.out / "metrics.json").read_text())
 
     def _stage(self, name: str) -> Path:
+        if not (self.out / "stages").is_dir():
+            raise FileNotFoundError(
+                f"{self.out}: no stage cache here, so no {name!r} arrays or models: a seed that "
+                f"'multipred combine' copied keeps only its report, metrics and figures; read the "
+                f"run it came from ({self.metrics.get('run', {}).get('command', 'its own --out')}), "
+                f"or combine with --link")
         found = [p for p in (self.out / "stages").glob(f"{name}-*") if (p / MARKER).exists()]
         if not found:
             raise FileNotFoundError(f"{self.out}: no finished stage {name!r}")
