@@ -11,7 +11,8 @@ reaches into the northern half of the south-west quadrant explored by set 1, and
 the south-east quadrant alone.
 
 Every batch gets its own simulator seeded from ``(seed, set index, batch index)``, so a suite
-regenerates bit-identically, and a single set can be regenerated without the others.
+regenerates bit-identically on one machine (not across CPUs: docs/simulator.md), and a single
+set can be regenerated without the others.
 ``scale`` multiplies every count (at least one sample per batch).
 """
 
