@@ -114,3 +114,27 @@ def test_thread_count_and_random_state_alias_do_not_change_results(monkeypatch):
         net.fit(data, epochs=1, inference_steps=5, progress=False)
         out.append(net.transform(data, max_iter=20, batch_size=8))
     assert np.array_equal(out[0], out[1])
+
+
+def test_decode_is_the_same_with_any_thread_count_and_matches_numpy(trained):
+    """Decoding goes through the thread-independent fused product (BLAS's float32 sums change
+    with its thread count on some CPUs), so a one-thread Dask worker and a two-thread serial
+    run reconstruct the same bits; it equals the NumPy backend's BLAS decode to rounding."""
+    import copy
+
+    net, _, _ = trained
+    rng = np.random.default_rng(0)
+    Z = rng.standard_normal((150, 8)).astype(np.float32)  # more rows than one product call
+    outs = []
+    for n in (1, 2):
+        twin = copy.deepcopy(net)
+        twin.n_threads = n
+        outs.append(twin.decode(Z))
+    for m in outs[0]:
+        assert np.array_equal(outs[0][m], outs[1][m])
+    numpy_net = copy.deepcopy(net)
+    numpy_net.backend = "numpy"
+    ref = numpy_net.decode(Z)
+    for m in ref:
+        assert outs[0][m].dtype == ref[m].dtype == np.float32
+        np.testing.assert_allclose(outs[0][m], ref[m], rtol=1e-4, atol=1e-5)

@@ -14,7 +14,7 @@ import contextlib
 import numpy as np
 from numba import config as numba_config
 
-from multipred.pcn import _kernels, _numpy_ops
+from multipred.pcn import _fused_kernels, _kernels, _memory, _numpy_ops
 
 #: batches at most this large use the rowdot kernel for big products; larger ones use BLAS
 SMALL_BATCH = 32
@@ -26,6 +26,8 @@ SMALL_PRODUCT = 4096
 FUSED_BATCH = 16
 #: products with at least this many multiply-adds are shared between the Numba threads
 PARALLEL_MIN = 1 << 21
+#: rows per call of :meth:`NumbaOps.product` (its scratch is CHUNKS x rows x width)
+PRODUCT_ROWS = 64
 
 
 class NumpyOps:
@@ -46,6 +48,11 @@ class NumpyOps:
     def back(self, dd, W, out):
         np.matmul(dd, W.T, out=out)
         return out
+
+    @staticmethod
+    def product(h, W):
+        """``h @ W`` (BLAS)."""
+        return h @ W
 
     act_error = staticmethod(_numpy_ops.act_error)
     update_causes = staticmethod(_numpy_ops.update_causes)
@@ -93,6 +100,28 @@ class NumbaOps(NumpyOps):
 
     update_causes = staticmethod(_kernels.update_causes)
     update_latent = staticmethod(_kernels.update_latent)
+
+    @staticmethod
+    def product(h, W):
+        """``h @ W`` with the same bits whatever the number of threads.
+
+        OpenBLAS's float32 products are not thread-count invariant on every CPU (on an AMD Zen
+        3, 1 and 2 threads gave different bits at most shapes tried; on the Intel AVX-512
+        machine they agreed), so a Dask worker with one thread and a serial run with two would
+        decode different reconstructions. This runs the rows of ``h`` through ``forward_rows``
+        (fixed pieces, partial sums added in a fixed order), ``PRODUCT_ROWS`` at a time.
+        """
+        h = np.ascontiguousarray(h, dtype=W.dtype)
+        W = np.ascontiguousarray(W)
+        n, J = h.shape[0], W.shape[1]
+        out = _memory.empty((n, J), W.dtype)
+        scratch = {}
+        for i in range(0, n, PRODUCT_ROWS):
+            k = min(n, i + PRODUCT_ROWS) - i
+            if k not in scratch:
+                scratch[k] = _memory.empty((_fused_kernels.CHUNKS, k, J), W.dtype)
+            _fused_kernels.forward_rows(h[i:i + k], W, out[i:i + k], scratch[k])
+        return out
 
     def weight_step(self, W, lr, c, dd, WT=None):
         """``W <- W - lr * (-2 c.T @ dd)`` in place, and the same on the transposed copy.

@@ -25,7 +25,7 @@ from multipred._validation import (
     n_samples,
 )
 from multipred.pcn import _memory
-from multipred.pcn._ops import BACKENDS, numba_threads
+from multipred.pcn._ops import BACKENDS, get_ops, numba_threads
 from multipred.pcn.engine import DEFAULT_TOL, REFERENCE_TOL, Engine, State, criteria  # noqa: F401
 
 log = logging.getLogger(__name__)
@@ -537,16 +537,18 @@ class MultiPredNet:
         self._checked_weights()
         Z = check_array(Z, "Z", ndim=2, n_features=self.latent, dtype=self._dtype)
         slope = self._slope
+        ops = get_ops(self.backend)  # Numba: the same bits with any number of threads
         out = {}
-        for m in self.modalities:
-            h = Z @ self.latent_weights[m]
-            if not linear:
-                h = np.where(h > 0, h, slope * h)
-            for W in reversed(self.weights[m]):
-                h = h @ W
+        with numba_threads(self.n_threads):
+            for m in self.modalities:
+                h = ops.product(Z, self.latent_weights[m])
                 if not linear:
                     h = np.where(h > 0, h, slope * h)
-            out[m] = h.astype(self._dtype, copy=False)
+                for W in reversed(self.weights[m]):
+                    h = ops.product(h, W)
+                    if not linear:
+                        h = np.where(h > 0, h, slope * h)
+                out[m] = h.astype(self._dtype, copy=False)
         return out
 
     def reconstruct(self, data, linear=False, max_iter=500, tol="reference", batch_size=256):
