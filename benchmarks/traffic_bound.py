@@ -9,7 +9,9 @@ moving data between L2 and the core looks like, and this script measures it dire
 ``c`` and the partial sums, in the same order, blocks, tiles and threads, but replaces each
 tile's multiply-adds by fewer additions (the dot-product tile, 5 samples x 5 rows: 10
 additions per 10 vector loads, one per stream, instead of 25 multiply-adds; the accumulation
-tile, 5 rows x 5 samples: 7 additions per 10 loads and 5 stores instead of 25). Its time is
+tile, 5 rows x 5 samples: 7 additions per 10 loads and 5 stores instead of 25). On CPUs with 16
+vector registers the kernels' tiles are 2 samples x 5 rows (``_fused_kernels.SAMPLES``), and the
+twin makes those tiles' loads and stores (7 additions per 7 loads; 5 per 7 loads and 2 stores). Its time is
 therefore what this access pattern costs on this machine with the arithmetic mostly out of the
 way: if the real pass takes about as long, the traffic,
 not the arithmetic, is the bound.
@@ -47,32 +49,41 @@ def parse(argv=None):
     return p.parse_args(argv)
 
 
-def traffic_bytes(B: int, K: int, J: int, rows: int = 10, tile: int = 5) -> int:
+def traffic_bytes(B: int, K: int, J: int, rows: int = 10, tile: int = 5,
+                  samples: int | None = None) -> int:
     """Bytes the tiles of ``cause_pass`` move between L2 and the core in one pass.
 
-    Per block of ``rows`` rows of ``W`` and per group of up to 5 samples: the dot-product
-    tiles (5 samples x ``tile`` rows) read the group's rows of ``dd`` once per ``tile`` rows of
-    ``W`` and the block's rows once; the accumulation tiles (``tile`` rows x 5 samples) read the
-    block's rows once and read and write the group's partial sums once per ``tile`` rows.
-    float32, whole rows of ``J``.
+    Per block of ``rows`` rows of ``W`` and per group of up to ``samples`` samples (the kernels'
+    ``SAMPLES``: 5, or 2 on CPUs with 16 vector registers): the dot-product tiles (``samples``
+    x ``tile`` rows) read the group's rows of ``dd`` once per ``tile`` rows of ``W`` and the
+    block's rows once; the accumulation tiles (``tile`` rows x ``samples``) read the block's rows
+    once and read and write the group's partial sums once per ``tile`` rows. float32, whole
+    rows of ``J``.
     """
-    groups = -(-B // 5)
+    if samples is None:
+        from multipred.pcn._fused_kernels import SAMPLES as samples
+    groups = -(-B // samples)
     row = 4 * J
     per_block = 0
     for g in range(groups):
-        n = min(5, B - 5 * g)
+        n = min(samples, B - samples * g)
         per_block += n * (rows // tile) + rows          # dot products: dd, then W
         per_block += rows + 2 * n * (rows // tile)      # accumulation: W, then part in and out
     return (K // rows) * per_block * row
 
 
-def twin_module():
-    """The traffic twin of ``cause_pass``, compiled here (not part of the package)."""
+def twin_module(samples: int | None = None):
+    """The traffic twin of ``cause_pass`` with the kernels' tiles of ``samples`` samples (their
+    ``SAMPLES`` by default), compiled here (not part of the package)."""
     import numpy as np
     from numba import njit, prange
 
-    from multipred.pcn._fused_kernels import ROWS, _chunk, _sum_parts
+    from multipred.pcn._fused_kernels import ROWS, SAMPLES, _chunk, _sum_parts
     from multipred.pcn._kernels import FASTMATH
+
+    S = SAMPLES if samples is None else samples
+    if S not in (5, 2):
+        raise ValueError(f"samples must be 5 or 2 (the kernels' tiles), got {samples!r}")
 
     if ROWS != 10:
         raise RuntimeError(f"the traffic twin mirrors the fused kernels' blocks of 10 rows; they "
@@ -103,6 +114,24 @@ def twin_module():
             t0, t1, t2, t3, t4
 
     @njit(fastmath=FASTMATH, boundscheck=False, inline="always")
+    def dots2x5(A, M, out, b, k):
+        # the AVX2 tile's loads: 2 rows of A and 5 of M per vector of columns
+        zero = np.zeros(1, dtype=out.dtype)[0]
+        a0, a1 = A[b], A[b + 1]
+        m0, m1, m2, m3, m4 = M[k], M[k + 1], M[k + 2], M[k + 3], M[k + 4]
+        s0 = s1 = t0 = t1 = t2 = t3 = t4 = zero
+        for j in range(A.shape[1]):
+            s0 += a0[j]
+            s1 += a1[j]
+            t0 += m0[j]
+            t1 += m1[j]
+            t2 += m2[j]
+            t3 += m3[j]
+            t4 += m4[j]
+        out[b, k], out[b + 1, k + 1], out[b, k + 2], out[b, k + 3] = s0, s1, t0, t1
+        out[b, k + 4], out[b + 1, k], out[b + 1, k + 2] = t2, t3, t4
+
+    @njit(fastmath=FASTMATH, boundscheck=False, inline="always")
     def dots1(A, M, out, b, k):
         zero = np.zeros(1, dtype=out.dtype)[0]
         a0, m0 = A[b], M[k]
@@ -114,10 +143,13 @@ def twin_module():
     @njit(fastmath=FASTMATH, boundscheck=False, inline="always")
     def dots_rows(A, M, out, k0, k1):
         B = A.shape[0]
-        B5 = (B // 5) * 5
-        for b in range(0, B5, 5):
+        B5 = (B // S) * S
+        for b in range(0, B5, S):
             for k in range(k0, k1, 5):
-                dots5x5(A, M, out, b, k)
+                if S == 5:
+                    dots5x5(A, M, out, b, k)
+                else:
+                    dots2x5(A, M, out, b, k)
         for b in range(B5, B):  # leftovers: one read of A and M per row, as _dot1x5
             for k in range(k0, k1):
                 dots1(A, M, out, b, k)
@@ -135,6 +167,11 @@ def twin_module():
                 p2[j] += w4[j]
                 p3[j] += x0
                 p4[j] += x1
+        elif s1 - s0 == 2:
+            p0, p1 = part[s0], part[s0 + 1]
+            for j in range(J):
+                p0[j] += (w0[j] + w1[j]) + w2[j]
+                p1[j] += w3[j] + w4[j]
         else:
             for b in range(s0, s1):
                 pb = part[b]
@@ -157,8 +194,8 @@ def twin_module():
                     for k in range(k0, k1):
                         c[b, k] -= lr * (two * e_above[b, k] - two * back[b, k])
                 for k in range(k0, k1, 5):
-                    for b in range(0, c.shape[0], 5):
-                        axpy5(c, W, k, part, b, min(c.shape[0], b + 5))
+                    for b in range(0, c.shape[0], S):
+                        axpy5(c, W, k, part, b, min(c.shape[0], b + S))
         _sum_parts(parts, a_next)
 
     return cause_pass_traffic
