@@ -37,11 +37,12 @@ def _kernel_case(dtype, K, Kn, n_out=13, n_in=600, seed=0):
 @pytest.mark.parametrize("need_gx, Kn", [(False, 0), (True, 0), (False, 6), (True, 11)])
 @pytest.mark.parametrize("parts", [1, 2, 5])
 @pytest.mark.parametrize("K", [1, 7, 10])
-@pytest.mark.parametrize("n_in", [600, 1100])
-def test_kernel_matches_numpy_twin(dtype, rtol, need_gx, Kn, parts, K, n_in):
-    """600 columns: one block (rows up to 1024 long); 1100: four blocks of 256 and a partial
-    one. 13 rows: groups of 8 and 5, tiles of four rows and leftovers; K = 7 and 10 exercise
-    the five-sample tiles and the edges."""
+@pytest.mark.parametrize("n_in, block", [(600, 0), (1100, 0), (1100, 256), (20000, 0)])
+def test_kernel_matches_numpy_twin(dtype, rtol, need_gx, Kn, parts, K, n_in, block):
+    """600 and 1100 columns: whole rows (the default up to WHOLE_ROW); 1100 in blocks of 256:
+    four and a partial one; 20000 (> WHOLE_ROW) in the default blocks of BLOCK. 13 rows: groups
+    of 8 and 5, tiles of four rows and leftovers; K = 7 and 10 exercise the five-sample tiles
+    and the edges."""
     W, m, v, g, x, nx = _kernel_case(dtype, K, Kn, n_in=n_in)
     t = 3.0
     lr, b1, b2, eps = 1e-3, 0.9, 0.999, 1e-8
@@ -54,7 +55,7 @@ def test_kernel_matches_numpy_twin(dtype, rtol, need_gx, Kn, parts, K, n_in):
     gx_parts = np.full((parts if need_gx else 0, K, W.shape[1]), np.nan, dtype)
     preT = np.full((W.shape[0], Kn), np.nan, dtype)
     adam_rows(W, m, v, g, x, d(step_size), d(b1), d(1 - b1), d(b2), d(1 - b2), d(eps),
-              d(1 / bc2), gx_parts, nx, preT, parts)
+              d(1 / bc2), gx_parts, nx, preT, parts, block)
     for got, want in zip((W, m, v), ref):
         np.testing.assert_allclose(got, want, rtol=rtol, atol=rtol * np.abs(want).max())
     if need_gx:

@@ -20,13 +20,21 @@ For a weight ``W`` (out, in) of ``y = x @ W.T + b``, minibatch ``x`` (K, in) and
 
 Blocking. The rows are split between threads in contiguous ranges, so no two threads write the
 same row; the input gradient is the only sum across rows, hence one partial sum per thread.
-Within a thread, ``GROUP`` rows at a time go through the columns in blocks of ``BLOCK`` (one
-block if a row has at most ``WHOLE_ROW`` columns): the block of ``x`` (and of ``nx``, and of the
-thread's input-gradient part) is loaded into cache once for the group, and each row's block of ``W``, ``m`` and ``v`` is read from memory once and
-written back once, which is the minimum of six passes over the three matrices that an Adam step
-must make (plain autograd plus ``torch.optim.Adam`` makes about ten: the products, the gradient's
-write and read, Adam's seven accesses). The sums over the minibatch are register tiles of five
-samples (and, for the input gradient, four rows), so that each load feeds several multiply-adds.
+Within a thread, ``GROUP`` rows at a time go through the columns in blocks (whole rows up to
+``WHOLE_ROW`` columns, ``BLOCK`` columns beyond that): the block of ``x`` (and of ``nx``, and of
+the thread's input-gradient part) is shared by the group, and each row's block of ``W``, ``m``
+and ``v`` is read from memory once and written back once, which is the minimum of six passes
+over the three matrices that an Adam step must make (plain autograd plus ``torch.optim.Adam``
+makes about ten: the products, the gradient's write and read, Adam's seven accesses). The sums
+over the minibatch are register tiles of five samples (and, for the input gradient, four rows),
+so that each load feeds several multiply-adds.
+
+Whole rows rather than blocks that keep ``x`` in L1: every block costs each of its short loops a
+set-up (the slices, LLVM's run-time checks that the arrays do not overlap, the vector loop's
+remainder), and at the paper's first layer (1000 x 10800, with the next product) that cost
+exceeded the cache misses of streaming ``x`` and ``nx`` from L2/L3 for every row: whole rows were
+1.25-1.39x faster than blocks of 256 on an AMD Zen 3 (512 kB L2), paired call by call; blocks of
+2048 and 4096 were in between (1.28x, 1.34x). The group size made no difference (within 1 %).
 
 ``fastmath`` allows re-association and contraction, never approximate square roots or
 reciprocals; ``error_model="numpy"`` drops Python's division-by-zero check, which would stop
@@ -43,14 +51,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-#: columns of a row handled together (a block of W, m, v and the gradient stays in L1 cache)
-BLOCK = 256
+#: rows up to this long are done whole, in one block (the module docstring says why; at the
+#: paper's decoder, 10800 x 1000 with the input gradient, one block of 1000 took 8.9 ms against
+#: 10.6 ms with blocks of 256)
+WHOLE_ROW = 16384
 
-#: rows up to this long are done in one block: fewer, longer loops (measured at the paper's
-#: decoder, 10800 x 1000 with the input gradient: 8.9 ms against 10.6 ms with blocks of 256)
-WHOLE_ROW = 1024
+#: columns per block of a row longer than ``WHOLE_ROW`` (x and nx blocks of 10 samples: 160 kB)
+BLOCK = 4096
 
-#: rows that go through a column block together (the block of x stays in L1 for all of them)
+#: rows that go through a column block together (they share the loads of the block of x)
 GROUP = 8
 
 _FASTMATH = {"reassoc", "contract", "nsz"}
@@ -168,13 +177,15 @@ def _next_block(preT, Wb, nx, o, j0, j1):
 
 @njit(cache=True, fastmath=_FASTMATH, error_model="numpy", boundscheck=False)
 def _rows(W, m, v, g, x, step_size, b1, c1, b2, c2, eps, inv_bc2, gxp, nx, preT, r0, r1,
-          need_gx, has_next):
+          need_gx, has_next, block):
     """Rows ``r0 .. r1-1`` of :func:`adam_rows` on the calling thread; ``gxp`` is (K, in)."""
     n_in = W.shape[1]
     dt = W.dtype.type
     zero = dt(0.0)
     tiny = dt(np.finfo(W.dtype).tiny)
-    block = n_in if n_in <= WHOLE_ROW else BLOCK
+    if block <= 0:
+        block = n_in if n_in <= WHOLE_ROW else BLOCK
+    block = max(1, min(block, n_in))
     acc = np.empty(block, W.dtype)
     for q0 in range(r0, r1, GROUP):
         q1 = min(r1, q0 + GROUP)
@@ -205,7 +216,7 @@ def _rows(W, m, v, g, x, step_size, b1, c1, b2, c2, eps, inv_bc2, gxp, nx, preT,
 
 @njit(cache=True, parallel=True, boundscheck=False)
 def adam_rows(W, m, v, g, x, step_size, b1, c1, b2, c2, eps, inv_bc2, gx_parts, nx, preT,
-              parts):
+              parts, block=0):
     """Fused weight gradient, input gradient, Adam update and next product (module docstring).
 
     ``W``, ``m``, ``v`` (out, in) are updated in place. ``gx_parts`` (P, K, in) receives one
@@ -214,6 +225,9 @@ def adam_rows(W, m, v, g, x, step_size, b1, c1, b2, c2, eps, inv_bc2, gx_parts, 
     have ``W``'s dtype; ``c1 = 1 - b1`` and ``c2 = 1 - b2`` are rounded from double precision
     (in float32, ``1 - float32(0.999)`` is 4.7e-5 away from 0.001). All arrays C-contiguous.
     ``parts``: how many contiguous row ranges (one per thread: ``numba.get_num_threads()``).
+    ``block``: columns per block; 0 (the default) chooses whole rows up to ``WHOLE_ROW`` columns
+    and blocks of ``BLOCK`` beyond. The result does not depend on it except for the summation
+    order of ``preT`` (float rounding).
     """
     n_out = W.shape[0]
     P = gx_parts.shape[0]
@@ -227,7 +241,7 @@ def adam_rows(W, m, v, g, x, step_size, b1, c1, b2, c2, eps, inv_bc2, gx_parts, 
             gxp = gx_parts[p]
             gxp[:, :] = 0.0
         _rows(W, m, v, g, x, step_size, b1, c1, b2, c2, eps, inv_bc2, gxp, nx, preT,
-              (n_out * p) // parts, (n_out * (p + 1)) // parts, need_gx, has_next)
+              (n_out * p) // parts, (n_out * (p + 1)) // parts, need_gx, has_next, block)
 
 
 def adam_rows_numpy(W, m, v, g, x, step_size, b1, b2, eps, bc2_sqrt, need_gx, nx):
