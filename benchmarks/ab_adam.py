@@ -23,11 +23,8 @@ Stop other jobs on the machine first (or ``kill -STOP`` them). Measured with it:
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import os
-import subprocess
 import sys
-import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.join(HERE, "..")
@@ -46,24 +43,6 @@ def parse(argv=None):
                    help="also N paired one-epoch JMVAE.fit calls (0: none; needs torch)")
     p.add_argument("--kind", choices=["kl", "zero"], default="kl", help="JMVAE for --fits")
     return p.parse_args(argv)
-
-
-def revision_kernel(rev: str):
-    """The ``_adam_kernels`` module compiled from ``rev``'s source (not cached)."""
-    try:
-        src = subprocess.run(
-            ["git", "-C", ROOT, "show", f"{rev}:multipred/baselines/_adam_kernels.py"],
-            check=True, capture_output=True, text=True).stdout
-    except subprocess.CalledProcessError as err:
-        raise SystemExit(f"ab_adam: cannot read multipred/baselines/_adam_kernels.py at "
-                         f"revision {rev!r}: {err.stderr.strip()}") from None
-    path = os.path.join(tempfile.mkdtemp(prefix="ab_adam_"), "_ab_adam_kernels.py")
-    with open(path, "w") as f:
-        f.write(src.replace("cache=True", "cache=False"))  # two sources, one qualified name
-    spec = importlib.util.spec_from_file_location("_ab_adam_kernels", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _rotating_calls(mods, sets, rest):
@@ -85,11 +64,11 @@ def main(argv=None):
     sys.path.insert(0, HERE)
     import numba
     import numpy as np
-    from ab_fused import paired, report
+    from ab_fused import module_at, paired, report
 
     from multipred.baselines import _adam_kernels as tree
 
-    rev = revision_kernel(args.against)
+    rev = module_at(args.against, "multipred/baselines/_adam_kernels.py", "_ab_adam_kernels")
     parts = numba.get_num_threads()
     f32 = np.float32
     scalars = (f32(1e-4), f32(0.9), f32(0.1), f32(0.999), f32(1e-3), f32(1e-8), f32(30.0))

@@ -44,29 +44,34 @@ def parse(argv=None):
     return p.parse_args(argv)
 
 
+def module_at(rev: str, relpath: str, name: str, replace=()):
+    """The module ``relpath`` (e.g. ``multipred/pcn/_kernels.py``) as it is at git revision
+    ``rev``, compiled under the module name ``name`` without Numba's on-disk cache (two sources,
+    one qualified name); ``replace``: ``(old, new)`` source edits made first (imports)."""
+    try:
+        src = subprocess.run(["git", "-C", ROOT, "show", f"{rev}:{relpath}"],
+                             check=True, capture_output=True, text=True).stdout
+    except subprocess.CalledProcessError as err:
+        raise SystemExit(f"{os.path.basename(sys.argv[0])}: cannot read {relpath} at revision "
+                         f"{rev!r}: {err.stderr.strip()}") from None
+    for old, new in (*replace, ("cache=True", "cache=False")):
+        src = src.replace(old, new)
+    path = os.path.join(tempfile.mkdtemp(prefix="ab_"), f"{name}.py")
+    with open(path, "w") as f:
+        f.write(src)
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def revision_kernels(rev: str):
-    """``(kernels, fused_kernels)`` modules compiled from ``rev``'s source (not cached)."""
-    tmp = tempfile.mkdtemp(prefix="ab_fused_")
-    mods = []
-    for name in ("_kernels", "_fused_kernels"):
-        try:
-            src = subprocess.run(["git", "-C", ROOT, "show", f"{rev}:multipred/pcn/{name}.py"],
-                                 check=True, capture_output=True, text=True).stdout
-        except subprocess.CalledProcessError as err:
-            raise SystemExit(f"ab_fused: cannot read multipred/pcn/{name}.py at revision "
-                             f"{rev!r}: {err.stderr.strip()}") from None
-        # its own module names, and no on-disk cache (two sources, one qualified name)
-        src = src.replace("from multipred.pcn._kernels import", "from _ab_kernels import")
-        src = src.replace("cache=True", "cache=False")
-        path = os.path.join(tmp, f"_ab{name}.py")
-        with open(path, "w") as f:
-            f.write(src)
-        spec = importlib.util.spec_from_file_location(f"_ab{name}", path)
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[spec.name] = mod
-        spec.loader.exec_module(mod)
-        mods.append(mod)
-    return mods[1]
+    """The ``_fused_kernels`` module compiled from ``rev``'s source, importing ``rev``'s
+    ``_kernels`` (not cached)."""
+    module_at(rev, "multipred/pcn/_kernels.py", "_ab_kernels")
+    return module_at(rev, "multipred/pcn/_fused_kernels.py", "_ab_fused_kernels",
+                     replace=[("from multipred.pcn._kernels import", "from _ab_kernels import")])
 
 
 def paired(fns, pairs, setup=None):
