@@ -69,13 +69,13 @@ CLOSURES = (("test3", "test2"), ("test6", "test5"), ("test5", "test1"))
 
 
 def load_inputs(model_dir, data, limit):
-    from multipred.experiments.single import _read_sets
+    from multipred.data import read_sets
     from multipred.export import load_for_export
 
     net, pre = load_for_export(model_dir)
     if pre is None:
         raise SystemExit(f"{model_dir}: needs preprocessor.json (a multipred train folder)")
-    sets = _read_sets(data)
+    sets = read_sets(data)
     names = [f"test{i}" for i in range(1, 7)]
     missing = [s for s in names if s not in sets]
     if missing:

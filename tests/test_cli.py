@@ -62,3 +62,28 @@ def test_reproduce_records_its_command_line(monkeypatch, tmp_path):
     out = tmp_path / "a b"
     assert main(["reproduce", "--profile", "quick", "--out", str(out), "--quiet"]) == 0
     assert seen["command"] == f"multipred reproduce --profile quick --out '{out}' --quiet"
+
+
+def test_every_command_lives_in_the_cli_package_and_nothing_below_imports_it():
+    """The CLI is the top layer: its commands are ``multipred/cli/<name>.py`` and no module of
+    the library or the simulator imports ``multipred.cli``."""
+    import ast
+    from pathlib import Path
+
+    from multipred.cli import COMMANDS
+
+    root = Path(__file__).resolve().parents[1]
+    for name, module in COMMANDS.items():
+        assert module == f"multipred.cli.{name}", (name, module)
+        assert (root / "multipred" / "cli" / f"{name}.py").is_file(), name
+    offenders = []
+    sources = [*(root / "multipred").rglob("*.py"), *(root / "simulation").rglob("*.py")]
+    for path in sources:
+        if "cli" in path.relative_to(root).parts[:2]:
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            if any(n == "multipred.cli" or n.startswith("multipred.cli.") for n in names):
+                offenders.append(str(path.relative_to(root)))
+    assert offenders == []

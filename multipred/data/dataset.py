@@ -243,6 +243,19 @@ def _natural_key(name: str):
     return (order, [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", name)])
 
 
+def read_sets(path) -> dict[str, Dataset]:
+    """Read a data path given on the command line: one ``.npz`` file or a suite folder.
+
+    A file gives ``{file stem: Dataset}``; a folder is read by :func:`load_suite`.
+    """
+    path = Path(path)
+    if path.is_file():
+        return {path.stem: Dataset.load(path)}
+    if not path.is_dir():
+        raise FileNotFoundError(f"no such data file or folder: {path}")
+    return load_suite(path)
+
+
 def load_suite(folder) -> dict[str, Dataset]:
     """Read every set of a suite folder into ``{set name: Dataset}`` ("train" first).
 

@@ -13,19 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
+from multipred.data.dataset import read_sets
 from multipred.experiments.models import make_entry
 from multipred.experiments.profiles import CONDITIONS, get_profile
-
-
-def _read_sets(data) -> dict:
-    from multipred.data import Dataset, load_suite
-
-    data = Path(data)
-    if data.is_file():
-        return {data.stem: Dataset.load(data)}
-    if not data.is_dir():
-        raise FileNotFoundError(f"no such data file or folder: {data}")
-    return load_suite(data)
 
 
 def _training_fingerprint(model: str, prof, seed: int, train) -> str:
@@ -50,7 +40,7 @@ def train_model(model: str, data, out, *, profile: str = "quick", seed: int = 0,
     from multipred.data import Preprocessor
 
     prof = get_profile(profile).with_overrides(epochs=epochs)
-    sets = _read_sets(data)
+    sets = read_sets(data)
     train = sets.get("train") or (next(iter(sets.values())) if len(sets) == 1 else None)
     if train is None:
         raise ValueError(f"{data}: no training set (train.npz) among {sorted(sets)}")
@@ -110,9 +100,9 @@ def evaluate_folder(model_dir, data, *, model: str | None = None, profile: str =
     if model_dir is not None:
         entry, pre = load_trained(model_dir)
         prof = entry.profile
-        sets = _read_sets(data)
+        sets = read_sets(data)
     else:
-        sets = _read_sets(data)
+        sets = read_sets(data)
         prof = get_profile(profile)
         if "train" not in sets:
             raise ValueError(f"{data}: needs train.npz to fit the preprocessing for {model!r}")

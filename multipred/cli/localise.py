@@ -31,13 +31,13 @@ def run(args) -> int:
     import numpy as np
 
     from multipred._progress import progress
-    from multipred.experiments.single import _read_sets
+    from multipred.data import read_sets
     from multipred.runtime import load
 
     tol = args.tol if args.tol == "reference" else float(args.tol)
     loc = load(args.model, threshold=args.threshold, warm_start=not args.no_warm_start,
                amortised=not args.no_amortised, max_iter=args.max_iter, tol=tol)
-    sets = _read_sets(args.data)
+    sets = read_sets(args.data)
     if args.sets is None:
         names = [s for s in sets if s != "train"] or list(sets)
     else:

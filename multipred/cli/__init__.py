@@ -1,7 +1,8 @@
 """The ``multipred`` command line: ``multipred <command> [options]``.
 
-Each command lives in its own module, which offers ``HELP`` (one line), ``DESCRIPTION``,
-``add_arguments(parser)`` and ``run(args) -> int``. Modules are imported only when their command
+Every command lives in its own module of this package (``multipred/cli/<command>.py``), a thin
+layer over the library; nothing outside this package imports it. Each module offers ``HELP``
+(one line), ``DESCRIPTION``, ``add_arguments(parser)`` and ``run(args) -> int``. Modules are imported only when their command
 runs (or when ``--help`` is asked for), so a missing optional dependency only affects the command
 that needs it. Expected errors (bad paths, bad arguments, missing extras) are printed as one clear
 line and give exit status 2; a traceback means a bug.
@@ -16,14 +17,14 @@ import sys
 
 #: command name -> module implementing it
 COMMANDS: dict[str, str] = {
-    "demo": "multipred.experiments.demo",
-    "simulate": "simulation.command",
-    "train": "multipred.experiments.cmd_train",
-    "evaluate": "multipred.experiments.cmd_evaluate",
-    "reproduce": "multipred.experiments.cmd_reproduce",
-    "combine": "multipred.experiments.cmd_combine",
-    "export": "multipred.cmd_export",
-    "localise": "multipred.cmd_localise",
+    "demo": "multipred.cli.demo",
+    "simulate": "multipred.cli.simulate",
+    "train": "multipred.cli.train",
+    "evaluate": "multipred.cli.evaluate",
+    "reproduce": "multipred.cli.reproduce",
+    "combine": "multipred.cli.combine",
+    "export": "multipred.cli.export",
+    "localise": "multipred.cli.localise",
 }
 
 
@@ -82,5 +83,3 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
