@@ -8,9 +8,9 @@ extra that brings what they need: ``multipred[sim]`` (pybullet, OpenCV) for the 
 be imported where Numba and SciPy are not installed.
 """
 
-__version__ = "0.1.0"
+from multipred._version import __version__, code_commit
 
-__all__ = ["MultiPredNet", "__version__"]
+__all__ = ["MultiPredNet", "__version__", "code_commit"]
 
 
 def __getattr__(name):

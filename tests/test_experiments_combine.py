@@ -127,12 +127,12 @@ def test_cli_names_the_error_in_one_line(tmp_path, capsys):
 def test_the_report_over_seeds_names_the_code_that_wrote_it():
     # seeds computed at other commits keep theirs in per_seed; the header names this process's
     import multipred
-    from multipred.experiments.report import git_commit
+    from multipred._version import code_commit
     from multipred.experiments.seeds import run_over_seeds
 
     first = _metrics(1, run__commit="old", run__multipred_version="0.0.1")["run"]
     run = run_over_seeds(first, "multipred combine a b")
-    assert run["commit"] == git_commit() and run["commit"] != "old"
+    assert run["commit"] == code_commit() and run["commit"] != "old"
     assert run["multipred_version"] == multipred.__version__
     assert run["command"] == "multipred combine a b" and "seed" not in run
     assert run["suite"] == "physical" and first["commit"] == "old"  # the seed's own unchanged

@@ -37,13 +37,13 @@ def _load(name: str):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from multipred import __version__
+    from multipred._version import version_string
 
     parser = argparse.ArgumentParser(
         prog="multipred",
         description="Multimodal predictive-coding place recognition: simulate WhiskEye data, "
                     "train MultiPredNet and its baselines, and reproduce the paper's analyses.")
-    parser.add_argument("--version", action="version", version=f"multipred {__version__}")
+    parser.add_argument("--version", action="version", version=version_string())
     parser.add_argument("-v", "--verbose", action="store_true", help="log at DEBUG level")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:

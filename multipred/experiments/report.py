@@ -6,17 +6,16 @@ Every number in ``report.md`` is rendered from the ``metrics`` dict that is writ
 
 from __future__ import annotations
 
-import functools
 import json
 import logging
 import platform
-import subprocess
 from pathlib import Path
 
 import numpy as np
 
 import multipred
 from multipred._io import atomic_write
+from multipred._version import code_commit
 from multipred.experiments.claims import check_claims
 from multipred.experiments.models import LABELS
 from multipred.experiments.paper import PHYSICAL_RSA, SIM_ROC
@@ -24,28 +23,6 @@ from multipred.experiments.profiles import CONDITIONS
 from multipred.experiments.report_rsa import COND_LABEL, paper_fit, reading_note, rsa_table
 
 log = logging.getLogger(__name__)
-
-
-@functools.cache
-def git_commit() -> str | None:
-    """The commit of the multipred checkout in use, if it is a git checkout.
-
-    Read once per process and remembered: the code a process runs is what it imported when it
-    started, so a checkout that moves on while a long run computes must not change what the
-    run's report names (``reproduce`` reads it when it starts).
-    """
-    root = Path(multipred.__file__).resolve().parent.parent
-    try:
-        out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], check=False,
-                             capture_output=True, text=True, timeout=10)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    if out.returncode != 0:
-        return None
-    dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
-                            "--untracked-files=no"], check=False, capture_output=True, text=True,
-                           timeout=10).stdout.strip()
-    return out.stdout.strip() + ("-dirty" if dirty else "")
 
 
 def build_metrics(*, suite, profile, sets, test_names, metrics, stages, seed, data,
@@ -58,7 +35,7 @@ def build_metrics(*, suite, profile, sets, test_names, metrics, stages, seed, da
         "run": {"suite": suite, "profile": profile.name, "seed": seed,
                 "data": str(data) if data is not None else "simulated",
                 "command": command,
-                "multipred_version": multipred.__version__, "commit": git_commit(),
+                "multipred_version": multipred.__version__, "commit": code_commit(),
                 "python": platform.python_version(), "machine": platform.machine()},
         "settings": profile.to_dict(),
         "data": {"sizes": {name: len(ds) for name, ds in sets.items()},

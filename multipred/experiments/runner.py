@@ -132,8 +132,8 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
             raise FileNotFoundError(f"--data {data}: no such folder")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    from multipred.experiments.report import git_commit
-    git_commit()  # read now: the report names the code this process imported, not a later one
+    from multipred._version import code_commit
+    code_commit()  # read now: the report names the code this process imported, not a later one
     say = (lambda s: None) if quiet else (lambda s: print(s, flush=True))
     t_start = time.perf_counter()
     single = len(seeds) == 1

@@ -123,10 +123,10 @@ def run_over_seeds(first_run: dict, command: str | None) -> dict:
     version and commit of the code writing this report (for ``multipred combine`` of seeds
     computed at other commits, each seed's own stays in ``per_seed``)."""
     import multipred
-    from multipred.experiments.report import git_commit
+    from multipred._version import code_commit
 
     return {**{k: v for k, v in first_run.items() if k != "seed"},
-            "multipred_version": multipred.__version__, "commit": git_commit(),
+            "multipred_version": multipred.__version__, "commit": code_commit(),
             "command": command}
 
 
