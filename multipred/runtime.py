@@ -111,9 +111,11 @@ class LocaliserBase:
         self.warm_start = bool(warm_start)
         self.amortised = bool(amortised)
         if self.amortised and self.amortiser is None:
-            raise ValueError("amortised=True needs an amortised map: fit one with "
-                             "net.fit_amortiser(training_data) (then save or export the model), "
-                             "or pass amortised=False")
+            raise ValueError("amortised=True needs an amortised first guess, and this model "
+                             "has none: 'multipred train' fits one (unless --no-amortise), "
+                             "'multipred export --amortise DATA' or "
+                             "net.fit_amortiser(training_data) adds one; or pass "
+                             "amortised=False (--no-amortised)")
         if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) \
                 or max_iter < 0:
             raise ValueError(f"max_iter must be an integer >= 0, got {max_iter!r}")

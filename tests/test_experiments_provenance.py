@@ -102,7 +102,7 @@ def _git(*args, cwd):
 def test_a_wheel_built_from_a_clone_records_its_commit(tmp_path):
     """``pip install .`` from a clone (no editable install) still knows its commit."""
     if subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"],
-                      capture_output=True).returncode != 0:
+                      check=False, capture_output=True).returncode != 0:
         pytest.fail("the test suite must run from a git checkout of multipred")
     clone = tmp_path / "clone"
     subprocess.run(["git", "clone", "--quiet", "--no-hardlinks", str(ROOT), str(clone)],
@@ -112,7 +112,7 @@ def test_a_wheel_built_from_a_clone_records_its_commit(tmp_path):
     flags = ["--no-build-isolation"] if _has_setuptools() else []
     p = subprocess.run([sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps",
                         *flags, "-w", str(tmp_path / "wheels"), str(clone)],
-                       capture_output=True, text=True, timeout=600)
+                       check=False, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     wheel = next((tmp_path / "wheels").glob("multipred-*.whl"))
     with zipfile.ZipFile(wheel) as z:

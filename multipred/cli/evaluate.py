@@ -34,6 +34,20 @@ def run(args) -> int:
     for c in CONDITIONS:
         pooled = res["rsa"][c]["pooled"]
         print(f"{c:<10} {pooled['mean_rho']:>9.3f} {100 * pooled['fraction_significant']:>11.1f}%")
+    roc = res.get("roc_2_3")
+    if roc:
+        print(f"ROC test2 against test3: AUC {roc['auc']:.3f}, best threshold "
+              f"{roc['best_threshold']:.3f} (precision {roc['precision']:.1%}, recall "
+              f"{roc['recall']:.1%}); a view-cell threshold for 'multipred localise --threshold' "
+              "and multipred.runtime.load(..., threshold=...)")
+    elif res.get("roc_2_3_skipped"):
+        print(f"ROC test2 against test3 skipped: {res['roc_2_3_skipped']}")
+    cells = res.get("viewcells")
+    if cells:
+        closures = ", ".join(f"{k}: {v}" for k, v in cells["closures"].items()) or "none"
+        print(f"view cells at threshold {cells['threshold']:.3f} ({cells['threshold_source']}): "
+              f"{cells['n_cells']} cells, {cells['n_relocalisations']} re-localisations; "
+              f"across sets {closures}")
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(res, indent=1))

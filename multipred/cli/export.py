@@ -6,7 +6,7 @@ HELP = "export a trained MultiPredNet for the NumPy-only runtime (one .npz)"
 DESCRIPTION = (
     "Write MODEL (a folder from 'multipred train', or a MultiPredNet .npz) as one .npz for "
     "multipred.runtime: the weights, the preprocessing (if MODEL is a folder) and the amortised "
-    "first guess (if the model has one, or with --amortise DATA). No pickle.")
+    "first guess ('multipred train' fits one; --amortise DATA fits it anew). No pickle.")
 
 
 def add_arguments(p):
@@ -15,14 +15,13 @@ def add_arguments(p):
     p.add_argument("--dtype", choices=["float16", "float32"], default="float16",
                    help="storage dtype of the weights (the runtime computes in float32)")
     p.add_argument("--amortise", metavar="DATA", default=None,
-                   help="first fit the amortised guess on the training set of this data folder")
+                   help="fit the amortised guess anew on the training set of this data folder")
     p.add_argument("--amortise-samples", type=int, default=None,
                    help="fit it on this many evenly spaced training samples (default: all)")
 
 
 def run(args) -> int:
-    import numpy as np
-
+    from multipred.experiments.single import amortise_subset
     from multipred.export import export_model, load_for_export
 
     net, pre = load_for_export(args.model)
@@ -36,12 +35,10 @@ def run(args) -> int:
             pre = Preprocessor().fit(sets["train"])
         X = {m: v for m, v in pre.transform(sets["train"]).items() if m in net.modalities}
         n = len(next(iter(X.values())))
-        if args.amortise_samples is not None:
-            if args.amortise_samples < 2:
-                raise ValueError(f"--amortise-samples must be >= 2, got {args.amortise_samples}")
-            idx = np.unique(np.linspace(0, n - 1, min(n, args.amortise_samples)).astype(int))
-            X = {m: v[idx] for m, v in X.items()}
-        net.fit_amortiser(X)
+        if args.amortise_samples is not None and args.amortise_samples < 2:
+            raise ValueError(f"--amortise-samples must be >= 2, got {args.amortise_samples}")
+        idx = amortise_subset(n, args.amortise_samples)
+        net.fit_amortiser({m: v[idx] for m, v in X.items()})
     if pre is None:
         print("note: no preprocessing in the file (MODEL is not a trained-model folder); the "
               "runtime then takes preprocessed input only")

@@ -15,8 +15,13 @@ def add_arguments(p):
     p.add_argument("--sets", default=None,
                    help="comma-separated set names in order (default: every set but 'train')")
     p.add_argument("--threshold", type=float, default=None,
-                   help="view-cell novelty threshold (1 - Pearson); without it, no memory")
-    p.add_argument("--max-iter", type=int, default=500, help="most inference updates per sample")
+                   help="view-cell novelty threshold (1 - Pearson); without it, no memory. "
+                        "Pick it from the ROC of two overlapping sets: the best threshold "
+                        "'multipred evaluate' reports for test sets 2 and 3")
+    p.add_argument("--max-iter", type=int, default=5,
+                   help="most inference updates per sample (5 from the amortised guess is the "
+                        "operating point measured in docs/online.md; 500 is the offline "
+                        "evaluation's budget)")
     p.add_argument("--tol", default="reference",
                    help="'reference' (the authors' criteria) or one number for every layer")
     p.add_argument("--no-warm-start", action="store_true", help="start every sample afresh")

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from multipred.experiments.profiles import PROFILES
+from multipred.experiments.single import AMORTISE_SAMPLES
 
 HELP = "train one model (MultiPredNet or a JMVAE) on a data set and save it"
 DESCRIPTION = (
     "Fit the chosen model on the training set of DATA (a folder with train.npz, as written by "
     "'multipred simulate', or a single Dataset .npz) with the chosen profile's settings, and save "
-    "the model, its preprocessing and its settings into the folder OUT, for 'multipred evaluate'.")
+    "the model, its preprocessing and its settings into the folder OUT, for 'multipred evaluate' "
+    "and 'multipred export'. A MultiPredNet also gets its amortised first guess (the start of "
+    "online inference), fitted on a subset of the training set.")
 
 
 def add_arguments(p):
@@ -20,6 +23,12 @@ def add_arguments(p):
                    help="training settings: 'quick' (few epochs) or 'paper' (200 epochs)")
     p.add_argument("--epochs", type=int, default=None, help="override the profile's epochs")
     p.add_argument("--seed", type=int, default=0, help="seed of the model")
+    p.add_argument("--no-amortise", dest="amortise", action="store_false",
+                   help="MultiPredNet: do not fit the amortised first guess that the online "
+                        "localiser and the exported runtime start from")
+    p.add_argument("--amortise-samples", type=int, default=AMORTISE_SAMPLES, metavar="N",
+                   help="MultiPredNet: fit the amortised guess on N evenly spaced training "
+                        "samples (costs one inference of them per drop-out condition)")
     p.add_argument("--no-resume", dest="resume", action="store_false",
                    help="keep no checkpoints (by default OUT/checkpoints/ holds one every 10 "
                         "epochs, and the same command continues from it after an interruption)")
@@ -30,7 +39,10 @@ def run(args) -> int:
 
     if args.epochs is not None and args.epochs < 1:
         raise ValueError(f"--epochs must be >= 1, got {args.epochs}")
+    if args.amortise_samples < 2:
+        raise ValueError(f"--amortise-samples must be >= 2, got {args.amortise_samples}")
     out = train_model(args.model, args.data, args.out, profile=args.profile, seed=args.seed,
-                      epochs=args.epochs, resume=args.resume)
+                      epochs=args.epochs, resume=args.resume, amortise=args.amortise,
+                      amortise_samples=args.amortise_samples)
     print(f"trained {args.model}; saved in {out}")
     return 0

@@ -27,9 +27,29 @@ def _training_fingerprint(model: str, prof, seed: int, train) -> str:
     return h.hexdigest()[:16]
 
 
+#: training samples (evenly spaced) the amortised first guess is fitted on by default
+AMORTISE_SAMPLES = 240
+
+
+def amortise_subset(n: int, samples: int | None) -> np.ndarray:
+    """Indices of ``samples`` evenly spaced samples out of ``n`` (all of them for None)."""
+    if samples is None or samples >= n:
+        return np.arange(n)
+    if samples < 2:
+        raise ValueError(f"amortise_samples must be >= 2, got {samples}")
+    return np.unique(np.linspace(0, n - 1, samples).round().astype(int))
+
+
 def train_model(model: str, data, out, *, profile: str = "quick", seed: int = 0,
-                epochs: int | None = None, resume: bool = True) -> Path:
+                epochs: int | None = None, resume: bool = True, amortise: bool = True,
+                amortise_samples: int | None = AMORTISE_SAMPLES) -> Path:
     """Fit ``model`` on the training set of ``data`` and save it, with its preprocessor, in ``out``.
+
+    For MultiPredNet, ``amortise`` (default) then fits the amortised first guess that the
+    online localiser and the exported runtime start inference from
+    (:meth:`MultiPredNet.fit_amortiser`) on ``amortise_samples`` evenly spaced training
+    samples (all of them for None), with the profile's inference settings; it is saved in the
+    model file. Its cost is one inference of those samples under each drop-out condition.
 
     With ``resume`` (default) training checkpoints go to ``out/checkpoints/<fingerprint>/``
     every ``CHECKPOINT_EVERY`` epochs, where the fingerprint digests the model, its settings,
@@ -56,6 +76,11 @@ def train_model(model: str, data, out, *, profile: str = "quick", seed: int = 0,
         scratch = out / "checkpoints" / _training_fingerprint(model, prof, seed, train)
         scratch.mkdir(parents=True, exist_ok=True)
     summary = entry.fit(inputs, scratch=scratch)
+    if amortise and model == "multipred":
+        idx = amortise_subset(len(train), amortise_samples)
+        entry.model.fit_amortiser({m: v[idx] for m, v in inputs.items()},
+                                  max_iter=prof.pcn["max_iter"], tol=prof.pcn["tol"])
+        summary["amortiser_samples"] = int(idx.size)
     entry.save(out)
     if scratch is not None:
         shutil.rmtree(scratch.parent, ignore_errors=True)
