@@ -1,4 +1,4 @@
-"""MultiPredNet against an independent float64 implementation written from REFERENCE.md s.1.
+"""MultiPredNet against an independent float64 implementation written from docs/protocol.md.
 
 The oracle below shares no code with the package: it is the procedure of the authors written
 out as plainly as possible (one equation per line, loops over samples, layers and steps).

@@ -1,4 +1,4 @@
-"""The paper's reported numbers (Pearson et al. 2021; REFERENCE.md section 3), for side-by-side
+"""The paper's reported numbers (Pearson et al. 2021; docs/protocol.md), for side-by-side
 tables in the report. Fractions are given as fractions (0.6917), not percentages."""
 
 #: physical data, all 4 test sets together (N = 292): (mean rho, fraction with p < 0.001)

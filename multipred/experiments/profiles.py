@@ -23,7 +23,7 @@ class Profile:
     scale : float
         Fraction of the paper's sample counts generated for each data set.
     modalities : dict
-        Layer sizes per modality, input side first (REFERENCE.md section 1).
+        Layer sizes per modality, input side first (docs/protocol.md).
     latent : int
         Size of every model's joint representation (100 in the paper).
     pcn : dict

@@ -64,7 +64,7 @@ def reading_note(fit: dict | None) -> list[str]:
         return []
     (c_set, k_set), (c_tot, k_tot), n = fit["per_set"], fit["total"], fit["rows"]
     return [
-        ("Three readings of the paper's \"N = 292\" (REFERENCE.md section 3): `pooled` tests "
+        ("Three readings of the paper's \"N = 292\" (docs/protocol.md): `pooled` tests "
          "each sample's rho at its own set's n; `pooled_total_n` tests the same rhos at the total "
          "number of test samples (where figure 7 draws its line); `all_sets` builds one "
          "representation RDM and one pose RDM over all test samples."),

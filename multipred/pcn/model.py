@@ -30,7 +30,7 @@ from multipred.pcn.engine import DEFAULT_TOL, REFERENCE_TOL, Engine, State, crit
 
 log = logging.getLogger(__name__)
 
-#: the authors' learning rates (REFERENCE section 1); other modality names get the visual ones
+#: the authors' learning rates (docs/protocol.md, "The network as the authors ran it"); other modality names get the visual ones
 PAPER_CAUSE_LR = {"visual": 4e-4, "tactile": 4e-3, "latent": 4e-4}
 PAPER_WEIGHT_LR = {"visual": 1e-4, "tactile": 1e-3, "latent": 1e-4}
 DEFAULT_CAUSE_LR = 4e-4
