@@ -20,7 +20,7 @@ The 5 x 5 tiles need 31 vector registers (AVX-512 CPUs, also for 256-bit code). 
 without AVX-512) they spill, and both halves use 2 samples x 5 rows instead (:data:`SAMPLES`;
 the same bits, since each output element is summed in the same order). On a CPU with a smaller
 L2 (512 kB on AMD Zen 3) the block, ``dd`` and the partial sums come from L3; column slabs that
-would fit were measured slower there (docs/pcn.md, "A second CPU").
+would fit were measured slower there (benchmarks/HISTORY.md, "A second CPU").
 
 This is an exact reordering of the synchronous step (every gradient of step t comes from the
 state of step t); only the summation order of ``a'`` differs from ``c' @ W``. The rows are cut
@@ -32,7 +32,7 @@ result does not depend on the number of threads.
 the next minibatch, ``a' = c_next @ W`` (the updated block is still in cache), and
 ``forward_rows`` is step 3 alone (``a = c @ W`` without a transposed copy of ``W``).
 Plain-NumPy twins are in ``_numpy_ops``; ``fastmath`` as in ``_kernels`` (no no-NaN/no-inf).
-The tiles were chosen by paired timings against the earlier ones (docs/pcn.md, "Fifth run" and
+The tiles were chosen by paired timings against the earlier ones (benchmarks/HISTORY.md, "Fifth run" and
 "Sixth run"); ``benchmarks/ab_fused.py`` repeats such a comparison against any git revision, and
 ``benchmarks/traffic_bound.py`` mirrors these blocks and tiles (update it with them).
 """
@@ -68,7 +68,7 @@ def _axpy5(C, W, k, part, s0, s1):
     Per vector of columns 5 loads of ``W`` and 5 loads and stores of ``part`` feed 25
     multiply-adds, with the 25 coefficients in registers. (8 rows x 5 samples touches ``part``
     less often, but 17 of its 40 coefficients are reloaded from the stack; with the dot products'
-    5 x 5 tile this one was faster, docs/pcn.md, "Sixth run".) Exactly 2 samples (the AVX2 tile,
+    5 x 5 tile this one was faster, benchmarks/HISTORY.md, "Sixth run".) Exactly 2 samples (the AVX2 tile,
     :data:`SAMPLES`): 10 coefficients, 5 values of ``W`` and one sum, 16 registers. Other counts
     (leftovers, the online step's single sample) go one at a time with the same 5 rows.
     """
