@@ -44,6 +44,7 @@ plugins:
             filters: ["!^_"]
             heading_level: 2
             merge_init_into_class: true
+            show_if_no_docstring: true
 
 validation:
   nav:
