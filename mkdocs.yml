@@ -45,6 +45,7 @@ plugins:
             heading_level: 2
             merge_init_into_class: true
             show_if_no_docstring: true
+            docstring_section_style: list
 
 validation:
   nav:

@@ -210,8 +210,10 @@ class TactileAttention:
     arena : simulation.arenas.Arena
     rng : numpy.random.Generator
     config : AttentionConfig, optional
-    base_radius, nose : float
-        Robot dimensions used to place the stand-off pose.
+    base_radius : float
+        Radius of the robot's base (m), used to place the stand-off pose.
+    nose : float
+        Distance from the yaw joint to the nose (m), used to place the stand-off pose.
     region : (xmin, xmax, ymin, ymax), optional
         Exploration region: orient targets outside it are ignored.
     probe : callable, optional

@@ -145,8 +145,10 @@ def pose_distance(poses_a, poses_b=None, *, rot_scale: float = 0.3, trans_scale:
         Poses ``(x, y, theta)``; theta in radians (degrees with ``degrees=True``).
     poses_b : array_like, shape (n_b, 3), optional
         Second set; ``None`` means ``poses_a``.
-    rot_scale, trans_scale : float
-        The weights ``a`` and ``b`` of Eq. 9 (paper: 0.3 and 1.0), each >= 0.
+    rot_scale : float
+        The weight ``a`` of Eq. 9 (paper: 0.3), >= 0.
+    trans_scale : float
+        The weight ``b`` of Eq. 9 (paper: 1.0), >= 0.
     degrees : bool
         Theta is given in degrees (the rotation term is then in degrees, too).
     dtype : float32 or float64
@@ -190,7 +192,10 @@ def paired_pose_distance(poses_a, poses_b, *, rot_scale: float = 0.3, trans_scal
     Parameters
     ----------
     poses_a, poses_b : array_like, shape (n, 3)
-    rot_scale, trans_scale : float
+    rot_scale : float
+        Weight of the rotation term (paper: 0.3).
+    trans_scale : float
+        Weight of the translation term (paper: 1.0).
     degrees : bool
 
     Returns
@@ -216,8 +221,10 @@ def pose_rdm(poses, *, rot_scale: float = 0.3, trans_scale: float = 1.0, normali
     ----------
     poses : array_like, shape (n, 3)
         Poses ``(x, y, theta)``.
-    rot_scale, trans_scale : float
-        Weights of the rotation and translation terms (paper: 0.3 and 1.0).
+    rot_scale : float
+        Weight of the rotation term (paper: 0.3).
+    trans_scale : float
+        Weight of the translation term (paper: 1.0).
     normalise : bool
         Divide by the global maximum as the authors did (the ranks, hence RSA, do not change).
     degrees : bool

@@ -248,8 +248,10 @@ def place_recognition_roc(Z_query, poses_query, Z_ref=None, poses_ref=None, *,
     thresholds : array_like, optional
         Increasing representation thresholds; default ``np.linspace(0.001, 1, 1000)``.
     metric : {"correlation", "cosine", "euclidean", "precomputed"}
-    rot_scale, trans_scale : float
-        Weights of the pose metric.
+    rot_scale : float
+        Weight of the rotation term of the pose metric.
+    trans_scale : float
+        Weight of the translation term of the pose metric.
 
     Returns
     -------

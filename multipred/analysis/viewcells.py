@@ -66,8 +66,13 @@ class ViewCellResult:
         Pose stored with each cell.
     cell_samples : ndarray, shape (n_cells,)
         Index of the sample that created each cell.
-    pose_threshold, rot_scale, trans_scale : float
-        Used by :meth:`loop_closure_quality` and :attr:`match_correct`.
+    pose_threshold : float
+        Pose distance below which a re-localisation is correct; used by
+        :meth:`loop_closure_quality` and :attr:`match_correct`.
+    rot_scale : float
+        Weight of the rotation term of the pose metric, as above.
+    trans_scale : float
+        Weight of the translation term of the pose metric, as above.
     """
 
     cell: np.ndarray
@@ -157,8 +162,10 @@ class ViewCellMemory:
     pose_threshold : float
         Pose distance (unnormalised Eq. 9) under which a re-localisation counts as correct, for
         :meth:`ViewCellResult.loop_closure_quality`.
-    rot_scale, trans_scale : float
-        Weights of the pose metric.
+    rot_scale : float
+        Weight of the rotation term of the pose metric.
+    trans_scale : float
+        Weight of the translation term of the pose metric.
 
     Notes
     -----

@@ -252,9 +252,12 @@ class MultiPredNet:
         ----------
         data : dict
             Modality -> ``(n, d_m)`` array; every modality is required.
-        epochs, batch_size, inference_steps : int
-            Passes over the data, samples per minibatch (the last one may be smaller), cause
-            updates per minibatch.
+        epochs : int
+            Passes over the data.
+        batch_size : int
+            Samples per minibatch (the last one may be smaller).
+        inference_steps : int
+            Cause updates per minibatch.
         shuffle : bool
             Reshuffle the minibatch composition every epoch.
         progress : bool

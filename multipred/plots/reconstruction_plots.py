@@ -19,7 +19,10 @@ def plot_mse_boxplots(mse: dict, *, ax=None, colors=None, title: str | None = No
     ax : matplotlib Axes, optional
     colors : sequence, optional
         One per model.
-    title, ylabel : str
+    title : str, optional
+        Figure title (none by default).
+    ylabel : str
+        Label of the y axis.
 
     Returns
     -------
