@@ -30,7 +30,7 @@ from multipred.pcn.engine import DEFAULT_TOL, REFERENCE_TOL, Engine, State, crit
 
 log = logging.getLogger(__name__)
 
-#: the authors' learning rates (REFERENCE section 1); other modality names get the visual ones
+#: the authors' learning rates (docs/protocol.md, "The network as the authors ran it"); other modality names get the visual ones
 PAPER_CAUSE_LR = {"visual": 4e-4, "tactile": 4e-3, "latent": 4e-4}
 PAPER_WEIGHT_LR = {"visual": 1e-4, "tactile": 1e-3, "latent": 1e-4}
 DEFAULT_CAUSE_LR = 4e-4
@@ -252,9 +252,12 @@ class MultiPredNet:
         ----------
         data : dict
             Modality -> ``(n, d_m)`` array; every modality is required.
-        epochs, batch_size, inference_steps : int
-            Passes over the data, samples per minibatch (the last one may be smaller), cause
-            updates per minibatch.
+        epochs : int
+            Passes over the data.
+        batch_size : int
+            Samples per minibatch (the last one may be smaller).
+        inference_steps : int
+            Cause updates per minibatch.
         shuffle : bool
             Reshuffle the minibatch composition every epoch.
         progress : bool
