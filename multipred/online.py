@@ -3,7 +3,7 @@
 ::
 
     from multipred.online import OnlineLocaliser
-    loc = OnlineLocaliser(net, threshold=0.3, max_iter=5)
+    loc = OnlineLocaliser(net, threshold=0.036, max_iter=5)
     r = loc.step({"visual": v, "tactile": t})      # any subset of the modalities
     r.z, r.cell, r.is_relocalisation, r.n_iter, r.latency
 

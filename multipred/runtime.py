@@ -3,7 +3,7 @@
 ::
 
     from multipred.runtime import load
-    loc = load("whiskeye.npz", threshold=0.3)           # written by `multipred export`
+    loc = load("whiskeye.npz", threshold=0.036, max_iter=5)  # from `multipred export`
     for image, tactile in sensors:                     # one whisk at a time
         r = loc.step({"visual": image, "tactile": tactile}, raw=True)
         if r.is_relocalisation:
