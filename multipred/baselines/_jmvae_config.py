@@ -12,6 +12,9 @@ from multipred._io import FileFormatError
 from multipred._validation import check_positive_int
 
 LIKELIHOODS = ("bernoulli", "gaussian")
+SUBSET_FORMS = ("unimodal", "all")
+#: joins the members of a subset in its encoder's name (``"visual+tactile"``)
+SUBSET_SEP = "+"
 
 
 def check_layers(modalities) -> dict[str, list[int]]:
@@ -46,6 +49,65 @@ def check_likelihoods(likelihoods, modalities, defaults) -> dict[str, str]:
             raise ValueError(f"likelihoods[{m!r}] must be one of {list(LIKELIHOODS)}, got {v!r}")
         out[m] = v
     return out
+
+
+def check_subsets(subsets, kind: str, names: list[str]):
+    """Validate the ``subsets`` argument of ``JMVAE``; return ``(clean value, encoder subsets)``.
+
+    The clean value is what ``get_params`` reports: None, ``"unimodal"``, ``"all"`` or a list of
+    subsets, each a list of names in the model's modality order, sorted by size and then by that
+    order, the full set left out. The encoder subsets are the tuples that get an encoder of their
+    own besides the joint one, in the order the encoders are built.
+    """
+    if subsets is None:
+        return None, ([(m,) for m in names] if kind == "kl" else [])
+    if kind != "kl":
+        raise ValueError(f"subsets needs kind='kl', got kind={kind!r} with subsets={subsets!r}: "
+                         "JMVAE-zero trains the joint encoder only, so a subset encoder would "
+                         "never learn; leave subsets=None")
+    rank = {m: i for i, m in enumerate(names)}
+    if isinstance(subsets, str):
+        if subsets not in SUBSET_FORMS:
+            raise ValueError(f"subsets must be one of {list(SUBSET_FORMS)} or a list of subsets "
+                             f"(lists of modality names), got {subsets!r}")
+        if subsets == "unimodal":
+            return subsets, [(m,) for m in names]
+        chosen = [tuple(m for i, m in enumerate(names) if mask >> i & 1)
+                  for mask in range(1, (1 << len(names)) - 1)]
+    else:
+        if not hasattr(subsets, "__iter__"):
+            raise ValueError(f"subsets must be 'unimodal', 'all' or a list of subsets (lists of "
+                             f"modality names), got {subsets!r}")
+        chosen, seen = [], set()
+        for s in subsets:
+            if isinstance(s, str) or not hasattr(s, "__iter__"):
+                raise ValueError(f"subsets must hold lists of modality names, got the element "
+                                 f"{s!r}; write [{s!r}] for a one-modality subset")
+            s = list(s)
+            if not s:
+                raise ValueError("subsets holds an empty subset; every subset needs at least "
+                                 "one modality")
+            unknown = [m for m in s if m not in rank]
+            if unknown:
+                raise ValueError(f"subsets names unknown modality(s) {unknown} in {s}; this "
+                                 f"model knows {names}")
+            twice = sorted({m for m in s if s.count(m) > 1})
+            if twice:
+                raise ValueError(f"subsets names {twice} twice in the subset {s}")
+            key = tuple(sorted(s, key=rank.__getitem__))
+            if key in seen:
+                raise ValueError(f"subsets lists the subset {list(key)} twice")
+            seen.add(key)
+            if len(key) < len(names):  # the full set is the joint encoder
+                chosen.append(key)
+    chosen.sort(key=lambda s: (len(s), [rank[m] for m in s]))
+    if any(len(s) > 1 for s in chosen):
+        joined = [m for m in names if SUBSET_SEP in m]
+        if joined:
+            raise ValueError(f"modality names used in multi-modality subsets must not contain "
+                             f"{SUBSET_SEP!r}, got {joined}")
+    clean = subsets if isinstance(subsets, str) else [list(s) for s in chosen]
+    return clean, chosen
 
 
 def read_model_file(cls, path, torch):

@@ -238,25 +238,38 @@ class Encoder(nn.Module):
 
 
 class JMVAENet(nn.Module):
-    """The whole JMVAE: joint encoder, unimodal encoders (``kind="kl"``), one decoder a modality.
+    """The whole JMVAE: joint encoder, subset encoders (``kind="kl"``), one decoder a modality.
+
+    ``subsets`` lists the modality tuples that get an encoder of their own besides the joint
+    one (default: one per modality for ``kind="kl"``, none for ``"zero"``). A one-modality
+    encoder is ``unimodal[m]``; a larger subset's is ``subset_encoders["a+b"]``, with its own
+    branches (no weights shared with any other encoder). They are built in the order given,
+    after the joint encoder and before the decoders, so the default network's parameters, their
+    names and their seeded initial values do not depend on this option.
 
     Decoders mirror the encoder branches: latent -> reversed hidden sizes -> input size, the last
     layer left linear (its output is the logit or the pre-activation mean, see the losses).
     """
 
     def __init__(self, kind: str, input_dims: dict[str, int], layers: dict[str, list[int]],
-                 latent: int, activation: str, dtype=None):
+                 latent: int, activation: str, dtype=None, subsets=None):
         super().__init__()
         names = list(input_dims)
         self.names = names
         self.kind = kind
         self._linears = None
+        if subsets is None:
+            subsets = [(m,) for m in names] if kind == "kl" else []
+        self.subsets = [tuple(s) for s in subsets]
         self.joint = Encoder(names, input_dims, layers, latent, activation, dtype=dtype)
         self.unimodal = nn.ModuleDict()
-        if kind == "kl":
-            for m in names:
-                self.unimodal[m] = Encoder([m], input_dims, layers, latent, activation,
-                                           dtype=dtype)
+        self.subset_encoders = nn.ModuleDict()
+        for s in self.subsets:
+            enc = Encoder(list(s), input_dims, layers, latent, activation, dtype=dtype)
+            if len(s) == 1:
+                self.unimodal[s[0]] = enc
+            else:
+                self.subset_encoders["+".join(s)] = enc
         self.decoders = nn.ModuleDict(
             {m: MLP([latent, *reversed(layers[m]), input_dims[m]], activation, act_last=False,
                     dtype=dtype) for m in names})
@@ -307,11 +320,28 @@ class JMVAENet(nn.Module):
         with the new weights while each block is in cache; the next forward uses it if it is
         given the very same tensor and the weights have not been changed since.
         """
-        for enc in (self.joint, *self.unimodal.values()):
+        for enc in self.encoders():
             for m, branch in enc.branches.items():
                 first = branch.layers[0]
                 if first.fused is not None and m in xs:
                     first.fused.expect(xs[m])
+
+    def encoders(self) -> list:
+        """The joint encoder, then every subset encoder in the order of ``subsets``."""
+        return [self.joint, *(self.encoder(s) for s in self.subsets)]
+
+    def encoder(self, subset):
+        """The encoder of exactly the modalities ``subset`` (a tuple in model order), or None.
+
+        A subset listed in ``subsets`` gets its own encoder (with one modality in all, the
+        default JMVAE-kl has a unimodal encoder besides the joint one); the full set otherwise
+        gets the joint encoder.
+        """
+        subset = tuple(subset)
+        if subset in self.subsets:
+            return (self.unimodal[subset[0]] if len(subset) == 1
+                    else self.subset_encoders["+".join(subset)])
+        return self.joint if subset == tuple(self.names) else None
 
     def begin_step(self) -> None:
         """Mark every gradient buffer as stale; the next backward overwrites it."""

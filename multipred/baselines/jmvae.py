@@ -29,9 +29,10 @@ from multipred._validation import (
 log = logging.getLogger(__name__)
 
 FORMAT = "multipred.jmvae"
-FORMAT_VERSION = 1
+#: version 2 adds the ``subsets`` parameter; files of models without it are still written as 1
+FORMAT_VERSION = 2
 KINDS = ("zero", "kl")
-MISSING = ("joint-zeros", "unimodal")
+MISSING = ("joint-zeros", "unimodal", "subset")
 DTYPES = ("float32", "float64")
 DEFAULT_MODALITIES = {"visual": [1000, 300], "tactile": [50, 20]}
 DEFAULT_LIKELIHOODS = {"visual": "bernoulli", "tactile": "gaussian"}
@@ -154,7 +155,15 @@ class JMVAE:
         Size of the Gaussian latent (paper: 100).
     alpha : float
         Weight of the unimodal KL terms of Eq. 7 (JMVAE-kl only). Default 0.1 (MultiVae's
-        default; the issue's example).
+        default).
+    subsets : None, "unimodal", "all" or list of lists of str, optional
+        JMVAE-kl only: which modality subsets get an encoder of their own besides the joint
+        one, each trained by a KL term ``alpha KL(q(z|x) || q(z|x_S))``. None or
+        ``"unimodal"``: one encoder per modality (Eq. 7; the default). ``"all"``: one per
+        non-empty proper subset, so with the joint one ``2^M - 1`` encoders and any subset can
+        be inferred from its own encoder (``missing="subset"``). A list names the subsets by
+        their members (the full set is the joint encoder and may be listed). For two
+        modalities ``"all"`` is the default network. Each encoder has its own branches.
     likelihoods : dict, optional
         Modality name -> ``"bernoulli"`` (sigmoid outputs, cross-entropy; for data in [0, 1]
         such as images) or ``"gaussian"`` (fixed variance ``gaussian_var``). Default: bernoulli
@@ -214,13 +223,18 @@ class JMVAE:
                  alpha: float = 0.1, likelihoods: dict | None = None, gaussian_var: float = 0.5,
                  gaussian_output: str = "sigmoid", activation: str = "relu", lr: float = 5e-5,
                  warmup_epochs: int = 10, dtype: str = "float32", n_threads: int | None = None,
-                 seed: int = 0):
-        from multipred.baselines._jmvae_config import check_layers, check_likelihoods
+                 seed: int = 0, subsets=None):
+        from multipred.baselines._jmvae_config import (
+            check_layers,
+            check_likelihoods,
+            check_subsets,
+        )
 
         self.kind = _check_choice(kind, "kind", KINDS)
         self.modalities = check_layers(DEFAULT_MODALITIES if modalities is None else modalities)
         self.latent = check_positive_int(latent, "latent")
         self.alpha = check_positive_float(alpha, "alpha", allow_zero=True)
+        self.subsets, self._subsets = check_subsets(subsets, self.kind, list(self.modalities))
         self.likelihoods = check_likelihoods(likelihoods, self.modalities, DEFAULT_LIKELIHOODS)
         self.gaussian_var = check_positive_float(gaussian_var, "gaussian_var")
         self.gaussian_output = _check_choice(gaussian_output, "gaussian_output",
@@ -247,16 +261,27 @@ class JMVAE:
     # ------------------------------------------------------------------ configuration
     def get_params(self) -> dict:
         """The constructor arguments, JSON-serialisable (``JMVAE(**m.get_params())`` rebuilds)."""
-        return {"kind": self.kind, "modalities": {m: list(v) for m, v in self.modalities.items()},
+        params = {"kind": self.kind,
+                  "modalities": {m: list(v) for m, v in self.modalities.items()},
                 "latent": self.latent, "alpha": self.alpha,
                 "likelihoods": dict(self.likelihoods), "gaussian_var": self.gaussian_var,
                 "gaussian_output": self.gaussian_output, "activation": self.activation,
                 "lr": self.lr, "warmup_epochs": self.warmup_epochs, "dtype": self.dtype,
                 "n_threads": self.n_threads, "seed": self.seed}
+        if self.subsets is not None:  # left out by default: the header of such files is v1's
+            params["subsets"] = (self.subsets if isinstance(self.subsets, str)
+                                 else [list(s) for s in self.subsets])
+        return params
 
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
         return f"JMVAE({args})"
+
+    @property
+    def encoder_subsets(self) -> list[tuple[str, ...]]:
+        """Every modality subset with an encoder of its own, the joint (full) set first."""
+        full = tuple(self.modalities)
+        return [full, *(s for s in self._subsets if s != full)]
 
     @property
     def _tdtype(self):
@@ -274,7 +299,7 @@ class JMVAE:
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.seed)
             self._net = JMVAENet(self.kind, self.input_dims_, self.modalities, self.latent,
-                                 self.activation, dtype=self._tdtype)
+                                 self.activation, dtype=self._tdtype, subsets=self._subsets)
         self._opt = None
         self._noise = None
         self._order_rng = None
@@ -416,9 +441,10 @@ class JMVAE:
         kl_uni = None
         if self.kind == "kl":
             kl_uni = {}
-            for m, x in zip(names, xs):
-                mu_m, logvar_m = net.unimodal[m]([x])
-                kl_uni[m] = L.kl_diag_gaussians(mu, logvar, mu_m, logvar_m)
+            given = dict(zip(names, xs))
+            for subset in net.subsets:
+                mu_s, logvar_s = net.encoder(subset)([given[m] for m in subset])
+                kl_uni["+".join(subset)] = L.kl_diag_gaussians(mu, logvar, mu_s, logvar_s)
         return L.negative_objective(L.kl_standard_normal(mu, logvar), nlls, kl_uni,
                                     alpha=self.alpha, beta=beta)
 
@@ -430,6 +456,14 @@ class JMVAE:
         names = list(self.modalities)
         given = [m for m in names if m in X]
         n = n_samples(X)
+        if missing == "subset" and len(given) < len(names):
+            enc = net.encoder(tuple(given))
+            if enc is None:
+                have = [list(s) for s in self.encoder_subsets]
+                raise ValueError(f"missing='subset': this JMVAE-{self.kind} has no encoder for "
+                                 f"the subset {given}; it has encoders for {have} (train with "
+                                 f"kind='kl', subsets='all', or use missing='joint-zeros')")
+            return enc([torch.from_numpy(X[m]) for m in given])
         if missing == "unimodal" and len(given) < len(names):
             if self.kind != "kl":
                 raise ValueError("missing='unimodal' needs a JMVAE-kl model (kind='kl'); "
@@ -466,11 +500,13 @@ class JMVAE:
         ----------
         data : dict
             Any non-empty subset of the modalities (drop-out = leaving one out).
-        missing : {"joint-zeros", "unimodal"}
+        missing : {"joint-zeros", "unimodal", "subset"}
             How a missing modality is handled. ``"joint-zeros"`` (the paper's protocol, both
             kinds): the joint encoder with zeros in its place. ``"unimodal"`` (kl only, exactly
-            one modality given): that modality's unimodal encoder. With every modality present
-            both use the joint encoder.
+            one modality given): that modality's unimodal encoder. ``"subset"``: the encoder
+            of exactly the given modalities (one of :attr:`encoder_subsets`; every subset with
+            ``subsets="all"``); a subset without one is refused. With every modality present
+            all three use the joint encoder.
         batch_size : int
             Samples encoded at once (memory only; results do not depend on it).
 
@@ -518,12 +554,14 @@ class JMVAE:
 
         torch = self._torch
         self._check_fitted()
-        header = {"format": FORMAT, "format_version": FORMAT_VERSION,
-                  "multipred_version": __version__, "params": self.get_params(),
+        params = self.get_params()
+        version = FORMAT_VERSION if "subsets" in params else 1
+        header = {"format": FORMAT, "format_version": version,
+                  "multipred_version": __version__, "params": params,
                   "modality_order": list(self.modalities),
                   "input_dims": self.input_dims_, "n_epochs": self.n_epochs_,
                   "history": self.history_}
-        payload = {"format": FORMAT, "format_version": FORMAT_VERSION,
+        payload = {"format": FORMAT, "format_version": version,
                    "header": json.dumps(header),  # key order matters (modality order)
                    "state_dict": {k: v.detach().clone() for k, v in
                                   self._net.state_dict().items()}}
