@@ -21,12 +21,15 @@ M modalities are the first M of that list; the latent has 100 units. The models:
 
 Each (model, M) runs in a fresh process with one thread (``OMP/MKL/OPENBLAS/NUMBA`` threads 1,
 ``n_threads=1``), on uniform random data in [0, 1] (``--train`` samples, minibatch 10): one
-warm-up epoch (JIT caches, first allocations), then ``--epochs`` epochs timed together in one
-``fit`` call; then ``transform`` of ``--infer`` samples with every modality present. It reports
+warm-up epoch (first allocations), then ``--epochs`` epochs timed together in one ``fit`` call;
+then ``transform`` of ``--infer`` samples with every modality present (MultiPredNet once, a
+JMVAE's single pass the median of 7 calls). Before the measured processes, one small untimed
+run of each model fills the JIT caches, so that no measured process compiles. It reports
 
 * parameters (MultiPredNet: its weight matrices, it has no biases; JMVAE: every tensor);
-* training seconds per epoch (wall clock and the process's CPU time) and per sample;
-* inference milliseconds per sample (and MultiPredNet's mean inference iterations);
+* training seconds per epoch and inference milliseconds per sample, as wall-clock time and as
+  the process's CPU time (on a shared machine the CPU time is the steadier figure), and
+  MultiPredNet's mean inference iterations;
 * peak resident memory of the process (``ru_maxrss``) and its rise over the resident memory
   after imports and data creation, before the model is built.
 
@@ -63,6 +66,8 @@ SENSES = [("visual", 10800, [1000, 300], "bernoulli"),
           ("visual_right", 10800, [1000, 300], "bernoulli")]
 LATENT = 100
 BATCH = 10
+#: JMVAE inference is one pass, a few milliseconds: the median of this many calls is reported
+INFER_REPEATS = 7
 MODELS = ("MultiPredNet", "JMVAE-zero", "JMVAE-kl", "JMVAE-kl all")
 THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS")
 
@@ -137,24 +142,29 @@ def worker(model_name: str, M: int, n_train: int, epochs: int, n_infer: int) -> 
     model.fit(data, epochs=epochs, **fit_kw)
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     model.transform({m: x[:2] for m, x in test.items()})  # warm-up
-    w1 = time.perf_counter()
-    model.transform(test)
-    infer = time.perf_counter() - w1
+    walls, cpus = [], []
+    for _ in range(1 if model_name == "MultiPredNet" else INFER_REPEATS):
+        w1, c1 = time.perf_counter(), time.process_time()
+        model.transform(test)
+        walls.append(time.perf_counter() - w1)
+        cpus.append(time.process_time() - c1)
     n_iter = (float(np.mean(model.n_iter_)) if model_name == "MultiPredNet" else None)
     params, encoders = count_parameters(model, model_name)
     return {"model": model_name, "M": M, "modalities": [s[0] for s in SENSES[:M]],
             "parameters": params, "encoders": encoders,
             "train_s_per_epoch": wall / epochs, "train_cpu_s_per_epoch": cpu / epochs,
             "train_ms_per_sample": 1e3 * wall / (epochs * n_train),
-            "infer_ms_per_sample": 1e3 * infer / n_infer, "infer_iterations": n_iter,
+            "infer_ms_per_sample": 1e3 * float(np.median(walls)) / n_infer,
+            "infer_cpu_ms_per_sample": 1e3 * float(np.median(cpus)) / n_infer,
+            "infer_iterations": n_iter,
             "peak_rss_mb": peak_mb(), "rss_before_model_mb": base,
             "peak_rise_mb": peak_mb() - base}
 
 
-def run_one(model: str, M: int, args) -> dict:
+def run_one(model: str, M: int, train: int, epochs: int, infer: int) -> dict:
     env = dict(os.environ, **{v: "1" for v in THREAD_VARS})
     cmd = [sys.executable, os.path.abspath(__file__), "--worker", model, str(M),
-           "--train", str(args.train), "--epochs", str(args.epochs), "--infer", str(args.infer)]
+           "--train", str(train), "--epochs", str(epochs), "--infer", str(infer)]
     out = subprocess.run(cmd, check=False, env=env, capture_output=True, text=True)
     if out.returncode != 0:
         raise SystemExit(f"{model} M={M} failed:\n{out.stderr[-3000:]}")
@@ -163,14 +173,16 @@ def run_one(model: str, M: int, args) -> dict:
 
 def table(rows: list[dict]) -> str:
     head = (f"{'model':<13} {'M':>1} {'enc':>3} {'parameters':>12} {'train s/ep':>10} "
-            f"{'cpu s/ep':>9} {'infer ms/smp':>12} {'iters':>6} {'peak MB':>8} {'rise MB':>8}")
+            f"{'cpu s/ep':>9} {'infer ms/smp':>12} {'cpu ms/smp':>10} {'iters':>6} "
+            f"{'peak MB':>8} {'rise MB':>8}")
     lines = [head, "-" * len(head)]
     for r in rows:
         it = "" if r["infer_iterations"] is None else f"{r['infer_iterations']:.0f}"
         enc = "" if r["model"] == "MultiPredNet" else str(r["encoders"])
         lines.append(f"{r['model']:<13} {r['M']:>1} {enc:>3} {r['parameters']:>12,} "
                      f"{r['train_s_per_epoch']:>10.3f} {r['train_cpu_s_per_epoch']:>9.3f} "
-                     f"{r['infer_ms_per_sample']:>12.3f} {it:>6} {r['peak_rss_mb']:>8.0f} "
+                     f"{r['infer_ms_per_sample']:>12.3f} {r['infer_cpu_ms_per_sample']:>10.3f} "
+                     f"{it:>6} {r['peak_rss_mb']:>8.0f} "
                      f"{r['peak_rise_mb']:>8.0f}")
     return "\n".join(lines)
 
@@ -198,8 +210,9 @@ def figure(rows: list[dict], path: str) -> bool:
     except ImportError as exc:
         print(f"no figure: {exc}")
         return False
-    panels = [("parameters", "parameters", True), ("train_s_per_epoch", "training s / epoch", True),
-              ("infer_ms_per_sample", "inference ms / sample", True),
+    panels = [("parameters", "parameters", True),
+              ("train_cpu_s_per_epoch", "training CPU s / epoch", True),
+              ("infer_cpu_ms_per_sample", "inference CPU ms / sample", True),
               ("peak_rise_mb", "peak memory rise (MB)", True)]
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.8))
     for ax, (key, label, log) in zip(axes, panels):
@@ -240,15 +253,20 @@ def main(argv=None) -> int:
             "train_samples": args.train, "timed_epochs": args.epochs,
             "infer_samples": args.infer, "batch_size": BATCH, "latent": LATENT,
             "senses": [{"name": s[0], "input": s[1], "hidden": s[2], "likelihood": s[3]}
-                       for s in SENSES], "command": " ".join(sys.argv)}
+                       for s in SENSES],
+            "command": " ".join(["python", "benchmarks/bench_modalities.py", *sys.argv[1:]]),
+            "load_average_at_start": os.getloadavg()[0]}
     print(f"CPU {info['cpu']}; one thread per process; {args.train} training samples, "
           f"minibatch {BATCH}, {args.epochs} timed epochs after one warm-up; inference on "
           f"{args.infer} samples", flush=True)
-    rows = []
     t0 = time.perf_counter()
+    for model in MODELS:  # untimed: fills the JIT caches, so no measured process compiles
+        run_one(model, 2, 10, 1, 2)
+    print(f"  caches primed ({time.perf_counter() - t0:.0f} s)", flush=True)
+    rows = []
     for M in range(1, args.max_m + 1):
         for model in MODELS:
-            r = run_one(model, M, args)
+            r = run_one(model, M, args.train, args.epochs, args.infer)
             rows.append(r)
             print(f"  {model} M={M}: {r['parameters']:,} parameters, "
                   f"{r['train_s_per_epoch']:.3f} s/epoch ({time.perf_counter() - t0:.0f} s)",
@@ -256,9 +274,12 @@ def main(argv=None) -> int:
     print()
     print(table(rows))
     for key, label in (("parameters", "parameters"), ("train_cpu_s_per_epoch", "training CPU time"),
-                       ("infer_ms_per_sample", "inference time"), ("peak_rise_mb", "memory rise")):
+                       ("infer_cpu_ms_per_sample", "inference CPU time"),
+                       ("peak_rise_mb", "memory rise")):
         print(f"\n{label} relative to M = 1:")
         print(growth(rows, key))
+    info["load_average_at_end"] = os.getloadavg()[0]
+    info["wall_s"] = time.perf_counter() - t0
     with open(args.out, "w") as fh:
         json.dump({"info": info, "rows": rows}, fh, indent=1)
     print(f"\nwrote {args.out}")
