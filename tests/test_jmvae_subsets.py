@@ -220,3 +220,30 @@ def test_save_load_round_trip_three_modalities(tmp_path):
     three = make("zero").fit(X, epochs=1, progress=False)
     back3 = JMVAE.load(three.save(tmp_path / "z.pt"))
     np.testing.assert_array_equal(back3.transform({"b": X["b"]}), three.transform({"b": X["b"]}))
+
+
+def test_fused_kernel_trains_subset_encoders_like_torch_adam(monkeypatch):
+    """Every weight of the 7 encoders through the fused gradient + Adam kernel (float64)."""
+    from multipred.baselines import _jmvae_nets as nets
+
+    calls, real = [], nets.adam_rows
+    monkeypatch.setattr(nets, "adam_rows", lambda *a: calls.append(a[0].shape) or real(*a))
+    X = data(30, seed=5)
+    plain = make("kl", "all")
+    plain.fused_update_min = None
+    plain.fit(X, epochs=2, progress=False)
+    fused = make("kl", "all")
+    fused.fused_update_min = 1  # every weight, at these small sizes
+    fused.fit(X, epochs=2, progress=False)
+    n_weights = sum(1 for k, _ in fused._net.named_parameters() if k.endswith("weight"))
+    assert len(calls) == 2 * 3 * n_weights  # 30 samples, batch 10: three steps an epoch
+    assert sum(1 for k, _ in fused._net.named_parameters()
+               if k.startswith("subset_encoders.") and k.endswith("weight")) > 0
+    for (k, a), b in zip(plain._net.state_dict().items(), fused._net.state_dict().values()):
+        np.testing.assert_allclose(b.numpy(), a.numpy(), rtol=1e-9, atol=1e-12, err_msg=k)
+    np.testing.assert_allclose(fused.history_["loss"], plain.history_["loss"], rtol=1e-12)
+    start = make("kl", "all")
+    start._build(DIMS)  # the same seed's initial weights: the subset encoders did train
+    key = "subset_encoders.a+c.head.weight"
+    assert not np.allclose(plain._net.state_dict()[key].numpy(),
+                           start._net.state_dict()[key].numpy())

@@ -51,7 +51,8 @@ def negative_objective(kl_prior, nlls: dict, kl_unimodal: dict | None = None, *,
     """Minibatch mean of the negated JMVAE objective, with its terms.
 
     ``-L_JM = beta KL(q(z|x) || p(z)) + sum_m E_q[-log p(x_m|z)]`` (Eq. 6, JMVAE-zero) and
-    ``-L_JM(KL) = -L_JM + alpha beta sum_m KL(q(z|x) || q(z|x_m))`` (Eq. 7, JMVAE-kl).
+    ``-L_JM(KL) = -L_JM + alpha beta sum_m KL(q(z|x) || q(z|x_m))`` (Eq. 7, JMVAE-kl); with
+    encoders for larger subsets ``S`` their terms ``KL(q(z|x) || q(z|x_S))`` join the sum.
     ``beta`` is the KL warm-up weight (1 outside the warm-up); it scales every KL term.
 
     Parameters
@@ -60,13 +61,14 @@ def negative_objective(kl_prior, nlls: dict, kl_unimodal: dict | None = None, *,
     nlls : dict of tensors (batch,)
         One reconstruction term per modality (single-sample estimates of the expectation).
     kl_unimodal : dict of tensors (batch,), optional
-        ``KL(q(z|all) || q(z|x_m))`` per modality; None for JMVAE-zero.
+        ``KL(q(z|all) || q(z|x_S))`` per subset encoder, keyed by the subset's name (a
+        modality's name, or the members joined by ``+``); None for JMVAE-zero.
 
     Returns
     -------
     dict
         ``"loss"`` (the scalar to minimise), ``"kl_prior"``, ``"nll_<m>"`` and, for JMVAE-kl,
-        ``"kl_<m>"``: all minibatch means (tensors).
+        ``"kl_<subset>"``: all minibatch means (tensors).
     """
     terms = {"kl_prior": kl_prior.mean()}
     per_sample = beta * kl_prior

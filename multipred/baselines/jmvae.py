@@ -196,7 +196,8 @@ class JMVAE:
         Modality name -> number of input features, set by the first ``fit``.
     history_ : dict
         Per-epoch minibatch-mean terms: ``"loss"``, ``"kl_prior"``, ``"nll_<m>"``, ``"kl_<m>"``
-        (kl only) and ``"beta"`` (the warm-up weight), each a list with one value per epoch.
+        (kl only; ``"kl_<a>+<b>"`` for a larger subset's encoder) and ``"beta"`` (the warm-up
+        weight), each a list with one value per epoch.
     n_epochs_ : int
         Epochs trained so far (over every call of ``fit``).
 
