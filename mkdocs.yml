@@ -67,6 +67,7 @@ nav:
       - The simulator: simulator.md
       - The analyses: analysis.md
       - JMVAE baselines: jmvae.md
+      - Senses and scaling: modalities.md
       - The experiment runner: experiments.md
       - Online inference and the runtime: online.md
       - The paper's protocol: protocol.md
