@@ -22,11 +22,27 @@ class FileFormatError(ValueError):
     """A file that cannot be read as what it claims to be (truncated, wrong kind, bad shapes)."""
 
 
+def current_umask() -> int:
+    """The process's file-mode creation mask (read without changing it where possible)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write(path, write, *, suffix: str = ".tmp") -> Path:
     """Call ``write(tmp_path)`` then rename the temporary file onto ``path``.
 
     The temporary file lives in the destination folder, so the rename is atomic on POSIX and a
-    crash never leaves a half-written file under the final name.
+    crash never leaves a half-written file under the final name. The file gets the mode an
+    ordinary ``open`` would give it (``0o666`` less the user's umask), not the private mode of
+    a temporary file, so every file of a run is readable alike.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -34,6 +50,7 @@ def atomic_write(path, write, *, suffix: str = ".tmp") -> Path:
     os.close(fd)
     try:
         write(tmp)
+        os.chmod(tmp, 0o666 & ~current_umask())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

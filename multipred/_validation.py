@@ -140,3 +140,35 @@ def check_data(data, *, known: Mapping[str, int] | None = None, required: bool =
 def n_samples(data: Mapping[str, np.ndarray]) -> int:
     """Number of rows of a validated modality dict."""
     return next(iter(data.values())).shape[0]
+
+
+def check_image_shape(shape, expected, name: str, *, trained: str = "the model was trained on"
+                      ) -> tuple[int, int, int]:
+    """Refuse an image whose ``(height, width, channels)`` differs from ``expected``.
+
+    One check for every reader of raw images (the preprocessor, the runtime, the command
+    line): the shape is compared axis by axis, never by counting values, so a ``(5, 4, 3)``
+    frame is refused by a model trained on ``(4, 5, 3)`` frames.
+
+    Parameters
+    ----------
+    shape : sequence of int
+        The image's shape (one frame, without the sample axis).
+    expected : sequence of int
+        ``(height, width, channels)`` the model or preprocessor was fitted on.
+    name : str
+        What the image is, for the message (e.g. ``"sample['visual']"``, a file name).
+    trained : str
+        How the message names the origin of ``expected``.
+
+    Returns
+    -------
+    tuple of int
+        ``expected`` as a tuple.
+    """
+    expected = tuple(int(s) for s in expected)
+    shape = tuple(int(s) for s in shape)
+    if shape != expected:
+        raise ValueError(f"{name} has image shape {shape} (height, width, channels); "
+                         f"{trained} {expected}")
+    return expected

@@ -10,7 +10,6 @@ tactile min-max scaler and the image shape) and where the model came from.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -93,17 +92,18 @@ def _cast(a, dt, name):
 
 def load_for_export(model):
     """``(net, preprocessor or None)`` from a trained-model folder or a model ``.npz`` file."""
-    from multipred.data import Preprocessor
+    from multipred._record import read_trained_folder
     from multipred.pcn.model import MultiPredNet
 
     model = Path(model)
     if model.is_dir():
         path = model / "model.npz"
+        if (model / "entry.json").exists():
+            _, pre = read_trained_folder(model, model="multipred")
+        else:
+            pre = None
         if not path.exists():
             raise FileNotFoundError(f"{model}: no model.npz in this folder (a MultiPredNet "
                                     "folder from 'multipred train' holds one)")
-        pre_path = model / "preprocessor.json"
-        pre = Preprocessor.from_dict(json.loads(pre_path.read_text())) \
-            if pre_path.exists() else None
         return MultiPredNet.load(path), pre
     return MultiPredNet.load(model), None

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from multipred._io import FileFormatError, load_npz
+from multipred._validation import check_image_shape
 from multipred.analysis.viewcells import ViewCellEvent, ViewCellMemory
 from multipred.pcn import _numpy_ops as _np_ops
 from multipred.pcn.amortiser import amortiser_from_arrays
@@ -150,7 +151,7 @@ class LocaliserBase:
         for m, v in sample.items():
             a = np.asarray(v)
             if m == "visual":
-                a = a.reshape(-1).astype(np.float32) / np.float32(255.0)
+                a = _raw_image(a, pre["image_shape"]).astype(np.float32) / np.float32(255.0)
             elif m == "tactile":
                 lo, hi = pre["tactile_min"], pre["tactile_max"]
                 t = a.reshape(-1).astype(np.float64)
@@ -279,6 +280,18 @@ class LocaliserBase:
 
     def _refine(self, x, present, start):  # pragma: no cover - abstract
         raise NotImplementedError
+
+
+def _raw_image(a, shape) -> np.ndarray:
+    """One raw frame, checked against the stored ``(height, width, channels)``, flattened."""
+    if a.ndim == 4 and a.shape[0] == 1:
+        a = a[0]
+    if a.ndim == 3:
+        check_image_shape(a.shape, shape, "sample['visual']")
+    elif a.ndim != 1:
+        raise ValueError(f"sample['visual'] must be one raw image of shape {tuple(shape)} "
+                         f"(height, width, channels) or its flattening, got shape {a.shape}")
+    return a.reshape(-1)
 
 
 def _sse(target, a, slope):
@@ -473,6 +486,9 @@ def read_spec(path) -> dict:
                 ("tactile" in dims and lo.shape[0] != dims["tactile"]):
             raise FileFormatError(f"{path}: preprocessing tactile_min / tactile_max must be "
                                   "equal-length vectors with max >= min")
+        if len(shape) != 3 or ("visual" in dims and int(np.prod(shape)) != dims["visual"]):
+            raise FileFormatError(f"{path}: preprocessing image_shape {shape} is not a "
+                                  "(height, width, channels) matching the visual input width")
         spec["preprocessing"] = {"tactile_min": lo, "tactile_max": hi, "image_shape": shape}
     return spec
 

@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return int(args._run(args) or 0)
-    except (CommandError, ValueError, FileNotFoundError, ImportError, PermissionError) as exc:
+    except (CommandError, ValueError, OSError, ImportError) as exc:  # a user's error
         print(f"multipred {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

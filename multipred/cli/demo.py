@@ -60,9 +60,15 @@ def run(args) -> int:
     n = check_positive_int(args.samples, "--samples", minimum=10)
     epochs = check_positive_int(args.epochs, "--epochs")
     every = check_positive_int(args.every, "--every")
+    latent = check_positive_int(args.latent, "--latent")
+    out = None
+    if args.out is not None:
+        from multipred.cli._output import check_file_output
+
+        out = check_file_output(args.out, command="demo", suffix=".npz")
     data, poses = make_synthetic(n, seed=args.seed)
     net = MultiPredNet({"visual": [32, 16], "tactile": [16, 8]},
-                       latent=check_positive_int(args.latent, "--latent"),
+                       latent=latent,
                        cause_lr=0.02, weight_lr=0.005, dtype=args.dtype, seed=args.seed)
     dims = {m: a.shape[1] for m, a in data.items()}
     print(f"synthetic data: {n} samples, inputs {dims}; MultiPredNet layers {net.modalities}, "
@@ -88,7 +94,7 @@ def run(args) -> int:
               f"{net.n_iter_.mean():.0f})")
     control = row_spearman(rng.standard_normal((n, net.latent)), poses)
     print(f"  {'random control':16s} {control:+.3f}")
-    if args.out:
-        path = net.save(args.out)
+    if out is not None:
+        path = net.save(out)
         print(f"\nmodel saved to {path}")
     return 0

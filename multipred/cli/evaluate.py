@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from multipred.experiments.profiles import CONDITIONS
@@ -26,16 +25,27 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    from multipred._record import write_json
+    from multipred.cli._output import JSON_MARK, check_file_output, writing
     from multipred.experiments.single import evaluate_folder
 
-    res = evaluate_folder(args.model_dir, args.data, model=args.control, seed=args.seed)
+    out = None
+    if args.out is not None:
+        out = check_file_output(args.out, command="evaluate", inputs=[args.data, args.model_dir])
+    with writing(Path("." if out is None else out.parent), lock=False):
+        res = evaluate_folder(args.model_dir, args.data, model=args.control, seed=args.seed)
+        _print(res)
+        if out is not None:
+            write_json(out, {JSON_MARK: "multipred evaluate", **res})
+            print(f"metrics written to {out}")
+    return 0
+
+
+def _print(res) -> None:
+    for note in res["notes"]:
+        print(f"note: {note}")
     print(f"{res['model']} on {', '.join(f'{k} ({v})' for k, v in res['sets'].items())}")
     print(f"{'condition':<10} {'mean rho':>9} {'significant':>12}")
     for c in CONDITIONS:
         pooled = res["rsa"][c]["pooled"]
         print(f"{c:<10} {pooled['mean_rho']:>9.3f} {100 * pooled['fraction_significant']:>11.1f}%")
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(res, indent=1))
-        print(f"metrics written to {args.out}")
-    return 0

@@ -21,6 +21,17 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    from multipred.cli._output import check_file_output, writing
+
+    out = check_file_output(args.out, command="export", inputs=[args.model, args.amortise],
+                            suffix=".npz")
+    if args.amortise_samples is not None and args.amortise_samples < 2:
+        raise ValueError(f"--amortise-samples must be >= 2, got {args.amortise_samples}")
+    with writing(out.parent, lock=False):
+        return _export(args, out)
+
+
+def _export(args, out) -> int:
     import numpy as np
 
     from multipred.export import export_model, load_for_export
@@ -37,8 +48,6 @@ def run(args) -> int:
         X = {m: v for m, v in pre.transform(sets["train"]).items() if m in net.modalities}
         n = len(next(iter(X.values())))
         if args.amortise_samples is not None:
-            if args.amortise_samples < 2:
-                raise ValueError(f"--amortise-samples must be >= 2, got {args.amortise_samples}")
             idx = np.unique(np.linspace(0, n - 1, min(n, args.amortise_samples)).astype(int))
             X = {m: v[idx] for m, v in X.items()}
         net.fit_amortiser(X)
@@ -46,8 +55,8 @@ def run(args) -> int:
         print("note: no preprocessing in the file (MODEL is not a trained-model folder); the "
               "runtime then takes preprocessed input only")
     if net.amortiser_ is None:
-        print("note: no amortised guess in the file; load it with amortised=False "
+        print("note: no amortised guess in the file; localise it with --no-amortised "
               "(or export with --amortise DATA)")
-    out = export_model(net, args.out, preprocessor=pre, dtype=args.dtype, source=args.model)
+    out = export_model(net, out, preprocessor=pre, dtype=args.dtype, source=args.model)
     print(f"exported {args.model} -> {out} ({out.stat().st_size / 1e6:.1f} MB, {args.dtype})")
     return 0

@@ -31,13 +31,19 @@ def run(args) -> int:
     import numpy as np
 
     from multipred._progress import progress
+    from multipred.cli._options import check_localise_options, check_sets_fit_model
     from multipred.data import read_sets
-    from multipred.runtime import load
+    from multipred.runtime import Localiser, read_spec
 
-    tol = args.tol if args.tol == "reference" else float(args.tol)
-    loc = load(args.model, threshold=args.threshold, warm_start=not args.no_warm_start,
-               amortised=not args.no_amortised, max_iter=args.max_iter, tol=tol)
+    tol = check_localise_options(args)
+    spec = read_spec(args.model)
+    if spec["amortiser"] is None and not args.no_amortised:
+        raise ValueError(f"--model {args.model} holds no amortised guess; give --no-amortised "
+                         "(or export it with --amortise DATA)")
     sets = read_sets(args.data)
+    check_sets_fit_model(sets, spec, args.data)
+    loc = Localiser(spec, threshold=args.threshold, warm_start=not args.no_warm_start,
+                    amortised=not args.no_amortised, max_iter=args.max_iter, tol=tol)
     if args.sets is None:
         names = [s for s in sets if s != "train"] or list(sets)
     else:

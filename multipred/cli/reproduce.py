@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shlex
+from pathlib import Path
 
 from multipred.experiments.models import MODEL_NAMES
 from multipred.experiments.profiles import PROFILES, SUITES
@@ -48,6 +49,8 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    from multipred._record import write_record
+    from multipred.cli._output import check_folder_output, writing
     from multipred.experiments.runner import reproduce
 
     if args.scale is not None and not (0 < args.scale <= 1):
@@ -62,10 +65,19 @@ def run(args) -> int:
         from multipred.experiments.dask_engine import _distributed
 
         _distributed()  # fail now, in one line naming the extra, not after simulating
-    res = reproduce(args.suite, args.profile, args.out, seed=args.seed, seeds=args.seeds,
-                    data=args.data, models=args.models, scale=args.scale, epochs=args.epochs,
-                    quiet=args.quiet, workers=args.workers, scheduler=args.scheduler,
-                    command=shlex.join(["multipred", *getattr(args, "_argv", ["reproduce"])]))
+    if args.data is not None:
+        _check_data(args.data)
+    out = check_folder_output(args.out, command="reproduce", inputs=[args.data], owned=_a_run)
+    with writing(out, lock=False):  # the stage cache locks each stage itself
+        res = reproduce(args.suite, args.profile, out, seed=args.seed, seeds=args.seeds,
+                        data=args.data, models=args.models, scale=args.scale,
+                        epochs=args.epochs, quiet=args.quiet, workers=args.workers,
+                        scheduler=args.scheduler,
+                        command=shlex.join(["multipred", *getattr(args, "_argv",
+                                                                  ["reproduce"])]))
+        if (out / "metrics.json").is_file() and (out / "report.md").is_file():
+            write_record(out, "reproduce", ["metrics.json", "report.md"], suite=args.suite,
+                         profile=args.profile)
     if not args.quiet:
         if "across_seeds" in res.metrics:
             claims = res.metrics["across_seeds"]["claims"].values()
@@ -80,3 +92,27 @@ def run(args) -> int:
             tested = sum(c["reproduced"] is not None for c in claims)
             print(f"{ok} of {tested} tested claims reproduced; report: {res.report}")
     return 0
+
+
+def _check_data(data) -> None:
+    """``--data`` must be a folder of sets (any layout ``train`` and ``evaluate`` read) holding
+    a training set and at least one test set; checked before anything is written."""
+    from multipred.data import load_suite
+
+    path = Path(data)
+    if path.is_file():
+        raise ValueError(f"--data {path} is a file; reproduce needs a folder holding train.npz "
+                         "and test sets (<set>.npz files or one .mat sub-folder per set)")
+    if not path.is_dir():
+        raise FileNotFoundError(f"--data {path}: no such folder")
+    sets = load_suite(path)
+    if "train" not in sets or len(sets) < 2:
+        raise ValueError(f"--data {path} holds the sets {list(sets)}; reproduce needs 'train' "
+                         "and at least one test set")
+
+
+def _a_run(folder: Path, record) -> bool:
+    """An earlier run (of ``reproduce`` or ``combine``), which ``reproduce`` resumes."""
+    if record is not None:
+        return record["command"] in ("reproduce", "combine")
+    return (folder / "stages").is_dir() or (folder / "metrics.json").is_file()

@@ -34,6 +34,8 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    from multipred._record import write_record
+    from multipred.cli._output import check_folder_output, writing
     from multipred.data.matlab import write_matlab
     from simulation.suites import generate_suite
 
@@ -41,9 +43,22 @@ def run(args) -> int:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
     if not np.isfinite(args.scale) or args.scale <= 0:
         raise ValueError(f"--scale must be a positive number, got {args.scale}")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} exists and is not a folder")
+    out = check_folder_output(args.out, command="simulate", data_output=True,
+                              owned=_simulated)
+    with writing(out):
+        suite = _simulate(args, out, generate_suite, write_matlab)
+        files = [f"{n}.npz" for n in suite]
+        if args.mat:
+            files += [p.relative_to(out).as_posix() for n in suite for p in (out / n).iterdir()
+                      if p.is_file()]
+        write_record(out, "simulate", files, suite=args.suite, seed=args.seed,
+                     scale=args.scale)
+    if not args.no_diagnostics:
+        print_diagnostics(suite)
+    return 0
+
+
+def _simulate(args, out, generate_suite, write_matlab) -> dict:
     t0 = time.perf_counter()
     suite = generate_suite(args.suite, seed=args.seed, scale=args.scale,
                            progress=not args.no_progress, sets=args.sets)
@@ -62,9 +77,27 @@ def run(args) -> int:
         stalls = sum(b["behaviour"]["stalls"] for b in ds.meta["batches"])
         print(f"{name:<8}{len(ds):>8}{touch:>9.0%}{lo[0]:>8.2f}..{hi[0]:<6.2f}"
               f"{lo[1]:>8.2f}..{hi[1]:<6.2f}{stalls:>8}  {path.name}")
-    if not args.no_diagnostics:
-        print_diagnostics(suite)
-    return 0
+    return suite
+
+
+def _simulated(folder: Path, record) -> bool:
+    """A folder an older ``multipred simulate`` wrote (no record): simulated sets only."""
+    from multipred.cli._output import _npz_format
+
+    if record is not None:
+        return False
+    sets = list(folder.glob("*.npz"))
+    return bool(sets) and all(_npz_format(p) == "multipred.Dataset" and _suite_of(p)
+                              for p in sets) and all(
+        p.suffix == ".npz" or (p.is_dir() and (folder / f"{p.name}.npz").is_file())
+        or p.name.startswith(".") for p in folder.iterdir())
+
+
+def _suite_of(path: Path) -> bool:
+    import json
+
+    with np.load(path, allow_pickle=False) as z:
+        return "suite" in json.loads(str(z["__header__"][()])).get("meta", {})
 
 
 def print_diagnostics(suite: dict) -> None:

@@ -26,11 +26,28 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    from multipred.cli._output import check_folder_output, writing
     from multipred.experiments.single import train_model
 
     if args.epochs is not None and args.epochs < 1:
         raise ValueError(f"--epochs must be >= 1, got {args.epochs}")
-    out = train_model(args.model, args.data, args.out, profile=args.profile, seed=args.seed,
-                      epochs=args.epochs, resume=args.resume)
+    out = check_folder_output(args.out, command="train", inputs=[args.data], model=args.model,
+                              owned=_older_same_model(args.model))
+    with writing(out):
+        out = train_model(args.model, args.data, out, profile=args.profile, seed=args.seed,
+                          epochs=args.epochs, resume=args.resume)
     print(f"trained {args.model}; saved in {out}")
     return 0
+
+
+def _older_same_model(model):
+    """Accept a folder an older multipred trained ``model`` into (entry.json, no record)."""
+    def owned(folder, record):
+        import json
+
+        try:
+            return record is None and json.loads((folder / "entry.json").read_text())[
+                "model"] == model
+        except (OSError, ValueError, KeyError, TypeError):
+            return False
+    return owned

@@ -263,7 +263,7 @@ def load_suite(folder) -> dict[str, Dataset]:
     the authors' ``.mat`` layout: either directly (one set, named after the folder) or one
     sub-folder per set (see :mod:`multipred.data.matlab`).
     """
-    from multipred.data.matlab import is_matlab_set, read_matlab
+    from multipred.data.matlab import is_matlab_set, missing_variables, read_matlab
 
     folder = Path(folder)
     if not folder.is_dir():
@@ -271,13 +271,26 @@ def load_suite(folder) -> dict[str, Dataset]:
     sets: dict[str, Dataset] = {}
     for path in folder.glob("*.npz"):
         sets[path.stem] = Dataset.load(path)
+    subs = sorted(sub for sub in folder.iterdir() if sub.is_dir())
+    for place, name in [(folder, folder.name)] + [(sub, sub.name) for sub in subs]:
+        missing = missing_variables(place)
+        if missing:
+            raise FileNotFoundError(
+                f"{place}: set {name!r} of the authors' .mat layout is incomplete: missing "
+                f"{', '.join(missing)} (a set needs images.mat, theta.mat, xy.mat and poses.mat)")
     if not sets:
         if is_matlab_set(folder):
             sets[folder.name] = read_matlab(folder)
         else:
-            for sub in folder.iterdir():
-                if sub.is_dir() and is_matlab_set(sub):
+            for sub in subs:
+                if is_matlab_set(sub):
                     sets[sub.name] = read_matlab(sub)
+    else:
+        extra = [sub.name for sub in subs if is_matlab_set(sub) and sub.name not in sets]
+        if extra:
+            raise ValueError(f"{folder} holds <set>.npz files and also .mat sets "
+                             f"{extra} with no .npz of the same name; keep one layout per folder "
+                             "(the .mat sets would be left out)")
     if not sets:
         raise FileNotFoundError(f"{folder} holds no dataset: expected <set>.npz files or the "
                                 "authors' .mat layout (images.mat, theta.mat, xy.mat, poses.mat)")

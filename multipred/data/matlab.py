@@ -37,6 +37,16 @@ def is_matlab_set(folder) -> bool:
     return all((folder / f"{name}.mat").is_file() for name in _CORE)
 
 
+def missing_variables(folder) -> list[str]:
+    """The required ``.mat`` files ``folder`` lacks, when it holds some but not all of them.
+
+    An empty list means the folder is either a complete set or holds none of the files.
+    """
+    folder = Path(folder)
+    have = [name for name in _CORE if (folder / f"{name}.mat").is_file()]
+    return [] if not have else [f"{name}.mat" for name in _CORE if name not in have]
+
+
 def tactile_to_matlab(tactile: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Split (N, 72) tactile vectors into ``theta`` (4, 6, N) and ``xy`` (2, 4, 6, N)."""
     tactile = np.asarray(tactile)

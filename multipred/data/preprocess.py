@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from multipred._io import load_npz, save_npz
+from multipred._validation import check_image_shape
 from multipred.data.dataset import N_TACTILE, Dataset
 
 FORMAT = "multipred.Preprocessor"
@@ -78,9 +79,8 @@ class Preprocessor:
         if not isinstance(dataset, Dataset):
             raise ValueError(f"transform needs a Dataset, got {type(dataset).__name__}")
         images = self._images(dataset)
-        if tuple(images.shape[1:]) != self.image_shape_:
-            raise ValueError(f"images have shape {images.shape[1:]}, the preprocessor was fitted "
-                             f"on {self.image_shape_}")
+        check_image_shape(images.shape[1:], self.image_shape_, "the images",
+                          trained="the preprocessor was fitted on")
         visual = images.reshape(images.shape[0], -1).astype(self.dtype) / np.array(255.0, dtype=self.dtype)
         return {"visual": visual, "tactile": self.scale_tactile(dataset.tactile)}
 

@@ -13,9 +13,14 @@ from pathlib import Path
 
 import numpy as np
 
+from multipred._io import FileFormatError
+from multipred._record import read_record, read_trained_folder, write_json, write_record
 from multipred.data.dataset import read_sets
 from multipred.experiments.models import make_entry
 from multipred.experiments.profiles import CONDITIONS, get_profile
+
+#: the file each trainable model writes into its folder
+MODEL_FILES = {"multipred": "model.npz", "jmvae-zero": "model.pt", "jmvae-kl": "model.pt"}
 
 
 def _training_fingerprint(model: str, prof, seed: int, train) -> str:
@@ -50,6 +55,11 @@ def train_model(model: str, data, out, *, profile: str = "quick", seed: int = 0,
     pre = Preprocessor().fit(train)
     inputs = {m: v for m, v in pre.transform(train).items() if m in prof.modalities}
     out = Path(out)
+    rec = read_record(out) if out.is_dir() else None
+    if rec is not None and (rec["command"], rec.get("model")) != ("train", model):
+        raise ValueError(f"{out} holds the output of 'multipred {rec['command']}' "
+                         f"({rec.get('model') or 'not a model'}); train {model!r} into another "
+                         "folder")
     out.mkdir(parents=True, exist_ok=True)
     scratch = None
     if resume:
@@ -59,30 +69,42 @@ def train_model(model: str, data, out, *, profile: str = "quick", seed: int = 0,
     entry.save(out)
     if scratch is not None:
         shutil.rmtree(scratch.parent, ignore_errors=True)
-    (out / "preprocessor.json").write_text(json.dumps(pre.to_dict(), indent=1))
-    (out / "entry.json").write_text(json.dumps(
-        {"model": model, "profile": prof.to_dict(), "seed": seed,
-         "image_shape": list(train.visual.shape[1:]), "n_train": len(train),
-         "summary": {k: v for k, v in summary.items() if k != "history"}}, indent=1))
+    write_json(out / "preprocessor.json", pre.to_dict())
+    write_json(out / "entry.json",
+               {"model": model, "profile": prof.to_dict(), "seed": seed,
+                "image_shape": list(train.visual.shape[1:]), "n_train": len(train),
+                "summary": {k: v for k, v in summary.items() if k != "history"}})
+    write_record(out, "train", [MODEL_FILES[model], "preprocessor.json", "entry.json"],
+                 model=model,
+                 seed=seed, data=str(data), data_digest=data_digest(train))
     return out
+
+
+def data_digest(ds) -> str:
+    """Short SHA-256 of a data set's images, tactile vectors and poses."""
+    h = hashlib.sha256()
+    for m in ("visual", "tactile", "poses"):
+        a = np.ascontiguousarray(getattr(ds, m))
+        h.update(f"{m}{a.dtype}{a.shape}".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()[:16]
 
 
 def load_trained(model_dir):
     """The runner entry and preprocessor saved by :func:`train_model`."""
-    from multipred.data import Preprocessor
     from multipred.experiments.profiles import Profile
 
     model_dir = Path(model_dir)
-    info_path = model_dir / "entry.json"
-    if not info_path.exists():
-        raise FileNotFoundError(f"{model_dir}: not a trained-model folder (no entry.json); "
-                                "make one with 'multipred train'")
-    info = json.loads(info_path.read_text())
-    prof = dict(info["profile"])
-    prof["models"] = tuple(prof["models"])
-    entry = make_entry(info["model"], Profile(**prof), info["seed"], tuple(info["image_shape"]))
+    info, pre = read_trained_folder(model_dir)
+    try:
+        prof = dict(info["profile"])
+        prof["models"] = tuple(prof["models"])
+        entry = make_entry(info["model"], Profile(**prof), info["seed"],
+                           tuple(info["image_shape"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise FileFormatError(f"{model_dir / 'entry.json'}: incomplete or malformed ({exc!r})"
+                              ) from exc
     entry.load(model_dir)
-    pre = Preprocessor.from_dict(json.loads((model_dir / "preprocessor.json").read_text()))
     return entry, pre
 
 
@@ -112,6 +134,7 @@ def evaluate_folder(model_dir, data, *, model: str | None = None, profile: str =
             raise ValueError(f"model {model!r} must be trained first: 'multipred train'")
         pre = Preprocessor().fit(sets["train"])
     tests = {n: s for n, s in sets.items() if n != "train"} or sets
+    notes = data_notes(sets, tests)
     inputs = {n: {m: v for m, v in pre.transform(s).items() if m in prof.modalities}
               for n, s in tests.items()}
     for n, x in inputs.items():
@@ -121,4 +144,17 @@ def evaluate_folder(model_dir, data, *, model: str | None = None, profile: str =
     suite = "sim" if {"test2", "test3"} <= set(tests) else "physical"
     metrics, _ = evaluate_model(entry, inputs, poses, prof, suite)
     return {"model": entry.name, "sets": {n: len(s) for n, s in tests.items()},
-            "conditions": list(CONDITIONS), **metrics}
+            "conditions": list(CONDITIONS), "notes": notes, **metrics}
+
+
+def data_notes(sets: dict, tests: dict) -> list[str]:
+    """What a reader of the scores must know about the sets: no test sets, mixed origins."""
+    notes = []
+    if "train" in tests:
+        notes.append(f"the data holds no test sets; scoring {', '.join(tests)} instead")
+    for key in ("suite", "seed", "scale"):
+        seen = {n: s.meta[key] for n, s in sets.items() if key in s.meta}
+        if len({json.dumps(v, sort_keys=True) for v in seen.values()}) > 1:
+            notes.append(f"the sets come from different {key}s: "
+                         + ", ".join(f"{n} {v}" for n, v in seen.items()))
+    return notes

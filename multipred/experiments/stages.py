@@ -29,14 +29,22 @@ FIGURES_VERSION = 3
 
 
 def files_digest(folder: Path) -> str:
-    """A digest of the names and bytes of the data files in ``folder``."""
+    """A digest of the names and bytes of the data files in ``folder``.
+
+    The files are the folder's own ``.npz`` / ``.mat`` files and those of its sub-folders
+    that hold a set of the authors' ``.mat`` layout (as ``multipred simulate --mat`` writes).
+    """
+    from multipred.data.matlab import is_matlab_set
+
+    folder = Path(folder)
     h = hashlib.sha256()
-    files = sorted(p for p in Path(folder).iterdir()
+    places = [folder] + sorted(p for p in folder.iterdir() if p.is_dir() and is_matlab_set(p))
+    files = sorted(p for place in places for p in place.iterdir()
                    if p.is_file() and p.suffix in (".npz", ".mat"))
     if not files:
         raise FileNotFoundError(f"{folder}: no .npz or .mat data files found")
     for p in files:
-        h.update(p.name.encode())
+        h.update(p.relative_to(folder).as_posix().encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:16]
 
