@@ -23,8 +23,8 @@ def tiny_set(seed: int, n: int = N, image=IMAGE, meta=None) -> Dataset:
 
 def make_data(folder: Path, names=("train", "test1")) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
-    for i, name in enumerate(names):
-        tiny_set(i).save(folder / f"{name}.npz")
+    for i, name in enumerate(names):  # small test sets: the Wilcoxon test is exact below 50
+        tiny_set(i, n=N if name == "train" else 5).save(folder / f"{name}.npz")
     return folder
 
 

@@ -80,13 +80,17 @@ def test_overwriting_its_own_output_is_said_in_one_line(work, capsys):
 
 
 def test_a_refused_command_leaves_no_folder(work, capsys):
-    root, data = work
+    root, _data = work
     before = snapshot(root)
     refused(main, capsys, ["train", "--model", "multipred", "--data", root / "none.npz",
                            "--out", root / "new" / "deep"], "no such data file")
     refused(main, capsys, ["evaluate", "--control", "random", "--data", root / "none",
                            "--out", root / "new2" / "m.json"], "no such data file")
-    assert not (root / "new").exists() and not (root / "new2").exists()
+    only_train = make_data(root / "only-train", names=("train",))
+    before = snapshot(root)
+    refused(main, capsys, ["reproduce", "--data", only_train, "--out", root / "new3" / "run",
+                           "--quiet"], "at least one test set")
+    assert not any((root / n).exists() for n in ("new", "new2", "new3"))
     assert snapshot(root) == before
 
 
@@ -117,7 +121,7 @@ def test_a_stale_model_file_is_named_not_exported(trained, capsys, tmp_path):
 
 
 def test_entry_of_another_kind_is_named(trained, capsys):
-    root, data, mpn = trained
+    root, _data, mpn = trained
     info = json.loads((mpn / "entry.json").read_text())
     (mpn / "entry.json").write_text(json.dumps({**info, "model": "jmvae-zero"}))
     before = snapshot(root)
