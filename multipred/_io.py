@@ -95,6 +95,11 @@ def load_npz(path, *, expected_format: str, max_version: int) -> tuple[dict, dic
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no such file: {path}")
+    if path.is_dir():
+        raise FileFormatError(f"{path}: is a folder, expected an .npz file")
+    if not zipfile.is_zipfile(path):
+        raise FileFormatError(f"{path}: not an .npz file (no zip archive: truncated or corrupt, "
+                              "a text file or another format)")
     try:
         with np.load(path, allow_pickle=False) as z:
             if HEADER_KEY not in z.files:

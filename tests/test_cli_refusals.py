@@ -90,6 +90,15 @@ def test_messages_name_the_option_and_the_file(exported, capsys):
     assert snapshot(root) == before
 
 
+def test_a_text_file_is_not_called_pickled(tmp_path, capsys):
+    (tmp_path / "train.npz").write_text("x,y\n1,2\n")
+    before = snapshot(tmp_path)
+    line = refused(main, capsys, ["evaluate", "--control", "random", "--data",
+                                  tmp_path / "train.npz"], "not an .npz file")
+    assert "pickle" not in line
+    assert snapshot(tmp_path) == before
+
+
 def test_reproduce_takes_the_mat_layout_simulate_writes(tmp_path):
     from multipred.data.matlab import write_matlab
     from multipred.experiments.stages import files_digest, make_data
