@@ -2,6 +2,7 @@
 command's file; a folder records what wrote it and readers refuse one whose files disagree;
 one writer at a time; nothing left behind by a refusal; file modes follow the umask."""
 
+import importlib.util
 import json
 import os
 
@@ -46,6 +47,9 @@ def test_evaluate_out_never_lands_on_data(work, capsys, target, needle):
 def test_train_refuses_a_data_folder_and_another_kind(trained, capsys):
     root, data, mpn = trained
     before = snapshot(root)
+    if importlib.util.find_spec("pybullet") is not None:
+        refused(main, capsys, ["simulate", "--out", data, "--scale", "0.01"],
+                "without a record of 'multipred simulate'")
     refused(main, capsys, ["train", "--model", "multipred", "--data", data / "train.npz",
                            "--out", data], "--out")
     refused(main, capsys, ["train", "--model", "jmvae-zero", "--data", data, "--out", mpn],

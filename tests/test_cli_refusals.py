@@ -145,6 +145,8 @@ def test_the_cases_cover_every_command():
 
 @pytest.mark.parametrize("command, case", [(c, i) for c in CASES for i in range(3)])
 def test_every_command_refuses_in_one_line(command, case, tmp_path, capsys):
+    if command == "simulate":
+        pytest.importorskip("pybullet")
     data = make_data(tmp_path / "data")
     args = [a.replace("DATA", str(data)).replace("NONE", str(tmp_path / "none"))
             .replace("NEW", str(tmp_path / "new")) for a in CASES[command][case]]

@@ -1,4 +1,4 @@
-"""Option checks of ``multipred localise``: each bad value is named by its option."""
+"""Option checks shared by the commands: each bad value is named by its option."""
 
 from __future__ import annotations
 
@@ -40,3 +40,15 @@ def check_sets_fit_model(sets: dict, spec: dict, data) -> None:
                          "trained-model folder instead")
     for name, ds in sets.items():
         check_image_shape(ds.image_shape, pre["image_shape"], f"--data {data}: set {name!r}")
+
+
+def check_seeds(seed, seeds=None) -> None:
+    """``--seed`` (and ``--seeds``, when given) are distinct integers >= 0."""
+    if seed is not None and seed < 0:
+        raise ValueError(f"--seed must be an integer >= 0, got {seed}")
+    if seeds is not None:
+        bad = [s for s in seeds if s < 0]
+        if bad:
+            raise ValueError(f"--seeds must be integers >= 0, got {bad}")
+        if len(set(seeds)) != len(seeds):
+            raise ValueError(f"--seeds must be distinct, got {list(seeds)}")

@@ -156,8 +156,10 @@ def check_folder_output(path, *, option: str = "--out", command: str, inputs=(),
         if model is not None and rec.get("model") != model:
             raise CommandError(f"{option} {p} holds a {rec.get('model')!r} model; train "
                                f"{model!r} into another folder")
-    elif not data_output and is_data_folder(p):
-        raise CommandError(f"{option} {p} is a data folder; write outputs elsewhere")
+    elif is_data_folder(p):
+        raise CommandError(f"{option} {p} is a data folder" + (
+            " without a record of 'multipred simulate' (its sets are kept); choose a new folder"
+            if data_output else "; write outputs elsewhere"))
     elif not owned(p, None):
         raise CommandError(f"{option} {p} holds files that 'multipred {command}' did not "
                            "write; choose a new or empty folder")

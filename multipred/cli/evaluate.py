@@ -26,9 +26,11 @@ def add_arguments(p):
 
 def run(args) -> int:
     from multipred._record import write_json
+    from multipred.cli._options import check_seeds
     from multipred.cli._output import JSON_MARK, check_file_output, writing
     from multipred.experiments.single import evaluate_folder
 
+    check_seeds(args.seed)
     out = None
     if args.out is not None:
         out = check_file_output(args.out, command="evaluate", inputs=[args.data, args.model_dir])

@@ -50,9 +50,11 @@ def add_arguments(p):
 
 def run(args) -> int:
     from multipred._record import write_record
+    from multipred.cli._options import check_seeds
     from multipred.cli._output import check_folder_output, writing
     from multipred.experiments.runner import reproduce
 
+    check_seeds(args.seed, args.seeds)
     if args.scale is not None and not (0 < args.scale <= 1):
         raise ValueError(f"--scale must be in (0, 1], got {args.scale}")
     if args.epochs is not None and args.epochs < 1:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -43,8 +42,15 @@ def run(args) -> int:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
     if not np.isfinite(args.scale) or args.scale <= 0:
         raise ValueError(f"--scale must be a positive number, got {args.scale}")
-    out = check_folder_output(args.out, command="simulate", data_output=True,
-                              owned=_simulated)
+    if args.sets is not None:
+        from simulation.suites import suite_sizes
+
+        known = list(suite_sizes(args.suite))
+        unknown = [s for s in args.sets if s not in known]
+        if unknown:
+            raise ValueError(f"--sets {' '.join(unknown)}: not a set of suite {args.suite!r} "
+                             f"(its sets: {', '.join(known)})")
+    out = check_folder_output(args.out, command="simulate", data_output=True)
     with writing(out):
         suite = _simulate(args, out, generate_suite, write_matlab)
         files = [f"{n}.npz" for n in suite]
@@ -78,26 +84,6 @@ def _simulate(args, out, generate_suite, write_matlab) -> dict:
         print(f"{name:<8}{len(ds):>8}{touch:>9.0%}{lo[0]:>8.2f}..{hi[0]:<6.2f}"
               f"{lo[1]:>8.2f}..{hi[1]:<6.2f}{stalls:>8}  {path.name}")
     return suite
-
-
-def _simulated(folder: Path, record) -> bool:
-    """A folder an older ``multipred simulate`` wrote (no record): simulated sets only."""
-    from multipred.cli._output import _npz_format
-
-    if record is not None:
-        return False
-    sets = list(folder.glob("*.npz"))
-    return bool(sets) and all(_npz_format(p) == "multipred.Dataset" and _suite_of(p)
-                              for p in sets) and all(
-        p.suffix == ".npz" or (p.is_dir() and (folder / f"{p.name}.npz").is_file())
-        or p.name.startswith(".") for p in folder.iterdir())
-
-
-def _suite_of(path: Path) -> bool:
-    import json
-
-    with np.load(path, allow_pickle=False) as z:
-        return "suite" in json.loads(str(z["__header__"][()])).get("meta", {})
 
 
 def print_diagnostics(suite: dict) -> None:

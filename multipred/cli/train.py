@@ -26,9 +26,11 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    from multipred.cli._options import check_seeds
     from multipred.cli._output import check_folder_output, writing
     from multipred.experiments.single import train_model
 
+    check_seeds(args.seed)
     if args.epochs is not None and args.epochs < 1:
         raise ValueError(f"--epochs must be >= 1, got {args.epochs}")
     out = check_folder_output(args.out, command="train", inputs=[args.data], model=args.model,
