@@ -208,7 +208,8 @@ def write_figures(folder: Path, metrics: dict, sets: dict, eval_dirs: dict) -> l
     except ImportError as exc:  # matplotlib missing: the report still has every number
         log.warning("figures skipped: %s", exc)
         (folder / "figures").mkdir(exist_ok=True)
-    (folder / "figures.json").write_text(json.dumps(figures, indent=1))
+    text = json.dumps(figures, indent=1)
+    atomic_write(folder / "figures.json", lambda p: Path(p).write_text(text))
     return figures
 
 

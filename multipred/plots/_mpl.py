@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from multipred._io import atomic_write
 from multipred._optional import require
 
 #: the paper's colours of the 6 simulated test sets (figure 3, 12): blue, red, green, magenta,
@@ -76,6 +77,7 @@ def save_figures(folder, makers, arg) -> list[tuple[str, str]]:
         if made is None:
             continue
         fig, caption = made
-        fig.savefig(folder / f"{name}.png", dpi=90, bbox_inches="tight")
+        atomic_write(folder / f"{name}.png",
+                     lambda p, fig=fig: fig.savefig(p, format="png", dpi=90, bbox_inches="tight"))
         out.append((f"{folder.name}/{name}.png", caption))
     return out
