@@ -133,6 +133,32 @@ def test_entry_of_another_kind_is_named(trained, capsys):
     assert snapshot(root) == before
 
 
+def test_a_crash_while_writing_keeps_the_old_file_and_the_folder_is_refused(
+        trained, capsys, monkeypatch):
+    from pathlib import Path
+
+    root, data, mpn = trained
+    old_entry = (mpn / "entry.json").read_bytes()
+    real = Path.write_text
+
+    def disk_full(self, text, *a, **k):
+        if self.name.startswith(".entry.json."):  # the temporary file of entry.json
+            real(self, text[:10])
+            raise OSError("No space left on device")
+        return real(self, text, *a, **k)
+
+    monkeypatch.setattr(Path, "write_text", disk_full)
+    refused(main, capsys, ["train", "--model", "multipred", "--data", data, "--out", mpn,
+                           "--no-resume", "--seed", "1"], "No space left on device")
+    monkeypatch.undo()
+    tiny_profile(monkeypatch)
+    assert (mpn / "entry.json").read_bytes() == old_entry
+    assert not [p.name for p in mpn.iterdir() if p.name.startswith(".entry.json.")]
+    before = snapshot(root)
+    refused(main, capsys, ["export", mpn, "--out", root / "rt.npz"], f"{mpn / 'model.npz'}")
+    assert snapshot(root) == before
+
+
 def test_a_second_writer_is_refused(trained, capsys):
     import fcntl
 
