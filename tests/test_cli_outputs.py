@@ -29,18 +29,19 @@ def trained(work, capsys):
 
 
 # -- 1: an output never overwrites an input, a data set or another command's file ------------
-@pytest.mark.parametrize("target, needle", [
-    ("data/train.npz", "is one of this command's inputs"),
-    ("data/metrics.json", "or lies inside it"),
-    ("", "--out is empty"),
-    ("data/train.npz/m.json", "is a file, not a folder"),
+@pytest.mark.parametrize("source, target, needle", [
+    ("data/train.npz", "data/train.npz", "is one of this command's inputs"),
+    ("data", "data/train.npz", "lies in the data folder"),
+    ("data", "data/metrics.json", "lies in the data folder"),
+    ("data", "", "--out is empty"),
+    ("data", "data/train.npz/m.json", "is a file, not a folder"),
 ])
-def test_evaluate_out_never_lands_on_data(work, capsys, target, needle):
-    root, data = work
+def test_evaluate_out_never_lands_on_data(work, capsys, source, target, needle):
+    root, _ = work
     before = snapshot(root)
     out = str(root / target) if target else ""
-    refused(main, capsys, ["evaluate", "--control", "random", "--data", data, "--out", out],
-            needle)
+    refused(main, capsys, ["evaluate", "--control", "random", "--data", root / source,
+                           "--out", out], needle)
     assert snapshot(root) == before
 
 
@@ -64,7 +65,9 @@ def test_export_and_combine_refuse_their_inputs_and_foreign_files(trained, capsy
     (run / "metrics.json").write_text(json.dumps({"run": {"seed": 0}}))
     before = snapshot(root)
     refused(main, capsys, ["export", mpn, "--out", data / "test1.npz"], "--out")
-    refused(main, capsys, ["export", mpn, "--out", mpn / "model.npz"], "inputs")
+    refused(main, capsys, ["export", mpn, "--out", mpn / "model.npz"],
+            "was written by 'multipred train'")
+    refused(main, capsys, ["export", root / "rt0.npz", "--out", root / "rt0.npz"], "inputs")
     refused(main, capsys, ["combine", run, run, "--out", run], "one-seed run")
     refused(main, capsys, ["demo", "--out", data / "train.npz", "--samples", "10"], "data")
     assert snapshot(root) == before

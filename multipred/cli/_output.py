@@ -103,9 +103,9 @@ def check_file_output(path, *, option: str = "--out", command: str, inputs=(),
         p = p.with_name(p.name + suffix)
     full = p.resolve()
     for src in inputs:
-        if src is not None and _inside(full, Path(src).resolve()):
-            raise CommandError(f"{option} {p} is one of this command's inputs ({src}) or lies "
-                               "inside it; choose another path")
+        if src is not None and full == Path(src).resolve():
+            raise CommandError(f"{option} {p} is one of this command's inputs; choose another "
+                               "path")
     if p.is_dir():
         raise CommandError(f"{option} {p} is a folder; give a file name")
     if is_data_folder(p.parent):
