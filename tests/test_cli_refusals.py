@@ -64,6 +64,18 @@ def test_an_incomplete_mat_set_is_named(tmp_path, monkeypatch, capsys):
     assert snapshot(tmp_path) == before
 
 
+def test_mat_sets_beside_npz_sets_are_not_left_out(tmp_path):
+    from multipred.data import load_suite
+    from multipred.data.matlab import write_matlab
+
+    data = make_data(tmp_path / "d")
+    write_matlab(tiny_set(3, n=5), data / "test1")  # the same set in both layouts: fine
+    assert list(load_suite(data)) == ["train", "test1"]
+    write_matlab(tiny_set(4, n=5), data / "test2")
+    with pytest.raises(ValueError, match=r"\.mat sets \['test2'\] with no \.npz"):
+        load_suite(data)
+
+
 def test_no_test_sets_and_mixed_seeds_are_said(tmp_path, monkeypatch, capsys):
     tiny_profile(monkeypatch)
     data = make_data(tmp_path / "d", names=("train",))
