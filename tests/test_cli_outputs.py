@@ -73,6 +73,30 @@ def test_export_and_combine_refuse_their_inputs_and_foreign_files(trained, capsy
     assert snapshot(root) == before
 
 
+def test_an_interrupted_train_continues_in_its_folder(work, capsys, monkeypatch):
+    from multipred.experiments import models as models_mod
+    from multipred.pcn import MultiPredNet
+
+    root, data = work
+    monkeypatch.setattr(models_mod, "CHECKPOINT_EVERY", 1)
+    real_fit, calls = MultiPredNet.fit, []
+
+    def interrupted(self, *a, **k):  # the second epoch is interrupted, after a checkpoint
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real_fit(self, *a, **k)
+
+    monkeypatch.setattr(MultiPredNet, "fit", interrupted)
+    args = ["train", "--model", "multipred", "--data", str(data), "--out", str(root / "m"),
+            "--epochs", "2"]
+    assert main(args) == 130
+    assert list((root / "m" / "checkpoints").rglob("*.npz"))
+    monkeypatch.setattr(MultiPredNet, "fit", real_fit)
+    assert main(args) == 0, capsys.readouterr().err
+    assert (root / "m" / "model.npz").is_file()
+
+
 def test_overwriting_its_own_output_is_said_in_one_line(work, capsys):
     root, data = work
     out = root / "m.json"

@@ -43,13 +43,19 @@ def run(args) -> int:
 
 
 def _older_same_model(model):
-    """Accept a folder an older multipred trained ``model`` into (entry.json, no record)."""
+    """Accept, without a record, a folder holding only the checkpoints of an interrupted
+    ``train``, or one an older multipred trained ``model`` into (entry.json)."""
     def owned(folder, record):
         import json
 
+        from multipred.cli._output import LOCK
+
+        if record is not None:
+            return False
+        if {p.name for p in folder.iterdir()} <= {"checkpoints", LOCK}:
+            return True
         try:
-            return record is None and json.loads((folder / "entry.json").read_text())[
-                "model"] == model
+            return json.loads((folder / "entry.json").read_text())["model"] == model
         except (OSError, ValueError, KeyError, TypeError):
             return False
     return owned
