@@ -45,8 +45,12 @@ def atomic_write(path, write, *, suffix: str = ".tmp") -> Path:
     a temporary file, so every file of a run is readable alike.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    except OSError as exc:
+        raise OSError(exc.errno, f"{path}: cannot write this file ({exc.strerror or exc})"
+                      ) from exc
     os.close(fd)
     try:
         write(tmp)

@@ -115,6 +115,8 @@ def read_trained_folder(model_dir, *, model: str | None = None):
 
     model_dir = Path(model_dir)
     info_path = model_dir / "entry.json"
+    if model_dir.is_file():
+        raise ValueError(f"{model_dir} is a file; give the folder 'multipred train' wrote")
     if not model_dir.is_dir():
         raise FileNotFoundError(f"{model_dir}: no such trained-model folder")
     if not info_path.exists():

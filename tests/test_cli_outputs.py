@@ -70,6 +70,7 @@ def test_export_and_combine_refuse_their_inputs_and_foreign_files(trained, capsy
     refused(main, capsys, ["export", root / "rt0.npz", "--out", root / "rt0.npz"], "inputs")
     refused(main, capsys, ["combine", run, run, "--out", run], "one-seed run")
     refused(main, capsys, ["demo", "--out", data / "train.npz", "--samples", "10"], "data")
+    refused(main, capsys, ["demo", "--out", root, "--samples", "10"], "is a folder")
     assert snapshot(root) == before
 
 

@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import shutil
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -88,6 +90,16 @@ def _usable(path, option: str) -> Path:
     for parent in p.absolute().parents:
         if parent.exists() and not parent.is_dir():
             raise CommandError(f"{option} {p}: {parent} is a file, not a folder")
+    home = next(q for q in [p.absolute(), *p.absolute().parents] if q.exists()) \
+        if not p.exists() or p.is_dir() else p.absolute().parent
+    if home.is_dir():
+        try:  # a probe file, removed at once: refuse now what would fail after the work
+            fd, probe = tempfile.mkstemp(prefix=".multipred-probe.", dir=home)
+            os.close(fd)
+            os.unlink(probe)
+        except OSError as exc:
+            raise CommandError(f"{option} {p}: cannot write into {home} "
+                               f"({exc.strerror or exc})") from None
     return p
 
 
@@ -99,6 +111,8 @@ def check_file_output(path, *, option: str = "--out", command: str, inputs=(),
     does). An existing file is overwritten only if ``command`` wrote it (said in one line).
     """
     p = _usable(path, option)
+    if p.is_dir():
+        raise CommandError(f"{option} {p} is a folder; give a file name")
     if suffix and p.suffix != suffix:
         p = p.with_name(p.name + suffix)
     full = p.resolve()
