@@ -169,6 +169,6 @@ def check_image_shape(shape, expected, name: str, *, trained: str = "the model w
     expected = tuple(int(s) for s in expected)
     shape = tuple(int(s) for s in shape)
     if shape != expected:
-        raise ValueError(f"{name} has image shape {shape} (height, width, channels); "
+        raise ValueError(f"{name}: image shape {shape} (height, width, channels), but "
                          f"{trained} {expected}")
     return expected

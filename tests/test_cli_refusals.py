@@ -45,7 +45,8 @@ def test_localise_refuses_frames_of_another_shape(exported, capsys):
     tiny_set(5, n=5, image=(IMAGE[1], IMAGE[0], IMAGE[2])).save(other / "test1.npz")
     before = snapshot(root)
     refused(main, capsys, ["localise", "--model", rt, "--data", other, "--no-amortised"],
-            "set 'test1' has image shape (5, 4, 3)")
+            "set 'test1': image shape (5, 4, 3) (height, width, channels), but the model was "
+            "trained on (4, 5, 3)")
     assert snapshot(root) == before
 
 
@@ -109,6 +110,20 @@ def test_a_text_file_is_not_called_pickled(tmp_path, capsys):
                                   tmp_path / "train.npz"], "not an .npz file")
     assert "pickle" not in line
     assert snapshot(tmp_path) == before
+
+
+def test_reproduce_command_takes_the_mat_layout(tmp_path, monkeypatch, capsys):
+    from multipred.data.matlab import write_matlab
+    from multipred.experiments import runner
+
+    data = tmp_path / "mat"
+    for i, name in enumerate(("train", "test1")):
+        write_matlab(tiny_set(i, n=5), data / name)
+    seen = {}
+    monkeypatch.setattr(runner, "reproduce", lambda *a, **k: seen.update(k))
+    assert main(["reproduce", "--data", str(data), "--out", str(tmp_path / "run"),
+                 "--quiet"]) == 0, capsys.readouterr().err
+    assert seen["data"] == str(data)
 
 
 def test_reproduce_takes_the_mat_layout_simulate_writes(tmp_path):

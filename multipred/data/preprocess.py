@@ -79,7 +79,7 @@ class Preprocessor:
         if not isinstance(dataset, Dataset):
             raise ValueError(f"transform needs a Dataset, got {type(dataset).__name__}")
         images = self._images(dataset)
-        check_image_shape(images.shape[1:], self.image_shape_, "the images",
+        check_image_shape(images.shape[1:], self.image_shape_, "images",
                           trained="the preprocessor was fitted on")
         visual = images.reshape(images.shape[0], -1).astype(self.dtype) / np.array(255.0, dtype=self.dtype)
         return {"visual": visual, "tactile": self.scale_tactile(dataset.tactile)}
