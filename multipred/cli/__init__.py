@@ -5,7 +5,9 @@ layer over the library; nothing outside this package imports it. Each module off
 (one line), ``DESCRIPTION``, ``add_arguments(parser)`` and ``run(args) -> int``. Modules are imported only when their command
 runs (or when ``--help`` is asked for), so a missing optional dependency only affects the command
 that needs it. Expected errors (bad paths, bad arguments, missing extras) are printed as one clear
-line and give exit status 2; a traceback means a bug.
+line and give exit status 2; a traceback means a bug. What a command writes follows one policy,
+checked before any work (``_output.py``); option values shared by several commands are checked
+in ``_options.py``.
 """
 
 from __future__ import annotations
