@@ -98,6 +98,8 @@ def test_messages_name_the_option_and_the_file(exported, capsys):
     refused(main, capsys, ["localise", "--model", rt, "--data", data], "--no-amortised")
     refused(main, capsys, ["localise", "--model", rt, "--data", data, "--max-iter", "-1"],
             "--max-iter")
+    refused(main, capsys, ["localise", "--model", rt, "--data", data, "--no-amortised",
+                           "--sets", ","], "--sets names no set")
     refused(main, capsys, ["export", root / "mpn", "--out", root / "b.npz"],
             "preprocessor.json")
     assert snapshot(root) == before

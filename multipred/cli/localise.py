@@ -48,6 +48,9 @@ def run(args) -> int:
         names = [s for s in sets if s != "train"] or list(sets)
     else:
         names = [s.strip() for s in args.sets.split(",") if s.strip()]
+        if not names:
+            raise ValueError(f"--sets names no set (got {args.sets!r}); give set names such as "
+                             "test1,test2")
     missing = [s for s in names if s not in sets]
     if missing:
         raise ValueError(f"--sets names {missing}, not in {args.data} (has {sorted(sets)})")
