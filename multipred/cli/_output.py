@@ -63,7 +63,7 @@ def _describe(path: Path) -> str:
         kind = _npz_format(path)
         return "a data set" if kind == "multipred.Dataset" else \
             (f"a {kind!r} file" if kind else "an .npz file of unknown kind")
-    return "a file it did not write"
+    return f"a {path.suffix or 'suffix-less'} file of another kind"
 
 
 def is_data_folder(folder: Path) -> bool:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 HELP = "export a trained MultiPredNet for the NumPy-only runtime (one .npz)"
 DESCRIPTION = (
     "Write MODEL (a folder from 'multipred train', or a MultiPredNet .npz) as one .npz for "
@@ -25,6 +27,8 @@ def run(args) -> int:
 
     out = check_file_output(args.out, command="export", inputs=[args.model, args.amortise],
                             suffix=".npz")
+    if args.amortise is not None and not Path(args.amortise).exists():
+        raise FileNotFoundError(f"--amortise {args.amortise}: no such data folder or file")
     if args.amortise_samples is not None and args.amortise_samples < 2:
         raise ValueError(f"--amortise-samples must be >= 2, got {args.amortise_samples}")
     with writing(out.parent, lock=False):
@@ -38,14 +42,16 @@ def _export(args, out) -> int:
 
     net, pre = load_for_export(args.model)
     if args.amortise is not None:
-        from multipred.data import Preprocessor, load_suite
+        from multipred.data import Preprocessor, read_sets
 
-        sets = load_suite(args.amortise)
-        if "train" not in sets:
-            raise ValueError(f"--amortise {args.amortise}: no train.npz in this folder")
+        sets = read_sets(args.amortise)
+        train = sets.get("train") or (next(iter(sets.values())) if len(sets) == 1 else None)
+        if train is None:
+            raise ValueError(f"--amortise {args.amortise}: no training set (train.npz) among "
+                             f"{list(sets)}")
         if pre is None:
-            pre = Preprocessor().fit(sets["train"])
-        X = {m: v for m, v in pre.transform(sets["train"]).items() if m in net.modalities}
+            pre = Preprocessor().fit(train)
+        X = {m: v for m, v in pre.transform(train).items() if m in net.modalities}
         n = len(next(iter(X.values())))
         if args.amortise_samples is not None:
             idx = np.unique(np.linspace(0, n - 1, min(n, args.amortise_samples)).astype(int))
