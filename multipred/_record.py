@@ -1,10 +1,10 @@
 """The record of what wrote a folder: ``.multipred-record.json``.
 
-A command that writes a folder (``multipred train``, ``simulate``, ``combine``) leaves beside
-its files a small JSON record: the command, what it made (e.g. the model kind), a digest of the
-data it was made from, and the SHA-256 of every file it wrote. Readers compare the folder with
-its record before trusting it, so a file replaced or left over from an earlier command is named
-instead of being used.
+A command that writes a folder (``multipred train``, ``simulate``, ``combine``,
+``reproduce``) leaves beside its files a small JSON record: the command, what it made (e.g. the
+model kind), a digest of the data it was made from (``train``), and the SHA-256 of every file it
+wrote. Readers compare the folder with its record before trusting it, so a file replaced or left
+over from an earlier command is named instead of being used.
 """
 
 from __future__ import annotations
