@@ -35,14 +35,39 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    from multipred.cli._options import check_seeds
+    from multipred.cli._output import check_folder_output, writing
     from multipred.experiments.single import train_model
 
+    check_seeds(args.seed)
     if args.epochs is not None and args.epochs < 1:
         raise ValueError(f"--epochs must be >= 1, got {args.epochs}")
     if args.amortise_samples < 2:
         raise ValueError(f"--amortise-samples must be >= 2, got {args.amortise_samples}")
-    out = train_model(args.model, args.data, args.out, profile=args.profile, seed=args.seed,
-                      epochs=args.epochs, resume=args.resume, amortise=args.amortise,
-                      amortise_samples=args.amortise_samples)
+    out = check_folder_output(args.out, command="train", inputs=[args.data], model=args.model,
+                              owned=_older_same_model(args.model))
+    with writing(out):
+        out = train_model(args.model, args.data, out, profile=args.profile, seed=args.seed,
+                          epochs=args.epochs, resume=args.resume, amortise=args.amortise,
+                          amortise_samples=args.amortise_samples)
     print(f"trained {args.model}; saved in {out}")
     return 0
+
+
+def _older_same_model(model):
+    """Accept, without a record, a folder holding only the checkpoints of an interrupted
+    ``train``, or one an older multipred trained ``model`` into (entry.json)."""
+    def owned(folder, record):
+        import json
+
+        from multipred.cli._output import LOCK
+
+        if record is not None:
+            return False
+        if {p.name for p in folder.iterdir()} <= {"checkpoints", LOCK}:
+            return True
+        try:
+            return json.loads((folder / "entry.json").read_text())["model"] == model
+        except (OSError, ValueError, KeyError, TypeError):
+            return False
+    return owned
