@@ -15,7 +15,7 @@ def exported(tmp_path, monkeypatch, capsys):
     tiny_profile(monkeypatch)
     data = make_data(tmp_path / "data")
     assert main(["train", "--model", "multipred", "--data", str(data),
-                 "--out", str(tmp_path / "mpn"), "--no-resume"]) == 0
+                 "--out", str(tmp_path / "mpn"), "--no-resume", "--no-amortise"]) == 0
     assert main(["export", str(tmp_path / "mpn"), "--out", str(tmp_path / "rt.npz")]) == 0
     capsys.readouterr()
     return tmp_path, data, tmp_path / "rt.npz"
