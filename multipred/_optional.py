@@ -10,6 +10,7 @@ _EXTRAS = {
     "torch": ("torch", "jmvae"),
     "pybullet": ("pybullet", "sim"),
     "cv2": ("opencv-python-headless", "sim"),
+    "rosbags": ("rosbags", "ros"),
     "matplotlib": ("matplotlib", "plots"),
     "matplotlib.pyplot": ("matplotlib", "plots"),
 }
