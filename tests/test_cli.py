@@ -65,7 +65,8 @@ def test_reproduce_records_its_command_line(monkeypatch, tmp_path):
 
 
 def test_every_command_lives_in_the_cli_package_and_nothing_below_imports_it():
-    """The CLI is the top layer: its commands are ``multipred/cli/<name>.py`` and no module of
+    """The CLI is the top layer: its commands are ``multipred/cli/<name>.py`` (dashes become
+    underscores) and no module of
     the library or the simulator imports ``multipred.cli``."""
     import ast
     from pathlib import Path
@@ -74,8 +75,9 @@ def test_every_command_lives_in_the_cli_package_and_nothing_below_imports_it():
 
     root = Path(__file__).resolve().parents[1]
     for name, module in COMMANDS.items():
-        assert module == f"multipred.cli.{name}", (name, module)
-        assert (root / "multipred" / "cli" / f"{name}.py").is_file(), name
+        stem = name.replace("-", "_")  # a command "import-bag" lives in import_bag.py
+        assert module == f"multipred.cli.{stem}", (name, module)
+        assert (root / "multipred" / "cli" / f"{stem}.py").is_file(), name
     offenders = []
     sources = [*(root / "multipred").rglob("*.py"), *(root / "simulation").rglob("*.py")]
     for path in sources:

@@ -28,12 +28,16 @@ def add_arguments(parser) -> None:
                         help="generate only these sets (default: all)")
     parser.add_argument("--mat", action="store_true",
                         help="also write the authors' .mat layout (DIR/<set>/images.mat, ...)")
+    parser.add_argument("--bag", metavar="BAGS", default=None,
+                        help="also write every set as a ROS 2 bag, BAGS/<set>/, with "
+                             "BAGS/topics.toml for 'multipred import-bag' (needs the 'ros' extra)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-diagnostics", action="store_true",
                         help="skip the per-set data diagnostics (contact share, raw-feature RSA)")
 
 
 def run(args) -> int:
+    from multipred._optional import require
     from multipred.data.matlab import write_matlab
     from simulation.suites import generate_suite
 
@@ -44,6 +48,11 @@ def run(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} exists and is not a folder")
+    if args.bag is not None:
+        from multipred.data.bags.writer import check_new_folder, write_suite_bags
+
+        require("rosbags", "simulate --bag")
+        check_new_folder(args.bag)
     t0 = time.perf_counter()
     suite = generate_suite(args.suite, seed=args.seed, scale=args.scale,
                            progress=not args.no_progress, sets=args.sets)
@@ -62,6 +71,8 @@ def run(args) -> int:
         stalls = sum(b["behaviour"]["stalls"] for b in ds.meta["batches"])
         print(f"{name:<8}{len(ds):>8}{touch:>9.0%}{lo[0]:>8.2f}..{hi[0]:<6.2f}"
               f"{lo[1]:>8.2f}..{hi[1]:<6.2f}{stalls:>8}  {path.name}")
+    if args.bag is not None:
+        print(f"bags: {write_suite_bags(suite, args.bag)}/<set>/ and topics.toml")
     if not args.no_diagnostics:
         print_diagnostics(suite)
     return 0

@@ -370,7 +370,7 @@ def import_bags(paths, topics: Topics, *, name: str = "recording", progress: boo
     fields["times"] = (fields["times"] - start) / NS
     if "poses" not in fields:
         fields["poses"] = fields["odometry"]
-    log.info("imported %d samples from %s", len(fields["times"]), names)
+    log.debug("imported %d samples from %s", len(fields["times"]), names)
     return Dataset(meta=info, **fields)
 
 

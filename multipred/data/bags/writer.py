@@ -22,6 +22,7 @@ starting one whisk after the last sample of the previous one.
 
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
 from dataclasses import replace
@@ -250,3 +251,41 @@ def write_bag(dataset: Dataset, path, *, topics: Topics | None = None,
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return out_topics
+
+
+def check_new_folder(path) -> Path:
+    """``path`` as a Path if nothing exists there yet (bags are never written over)."""
+    path = Path(path)
+    if path.exists():
+        raise ValueError(f"--bag {path} exists; give a new folder for the bags")
+    return path
+
+
+def write_suite_bags(sets: dict, folder, *, image_format: str = "jpeg",
+                     storage: str = "sqlite3", progress: bool = False) -> Path:
+    """Write every set of a suite as ``folder/<set>/`` (a ROS 2 bag) plus ``folder/topics.toml``.
+
+    ``folder`` must not exist; everything is written into a temporary folder beside it and
+    renamed into place at the end, so a failure leaves nothing behind. The topics file names
+    every topic the bags hold, so ``multipred import-bag folder/<set> --topics
+    folder/topics.toml`` gives the set back (up to image compression; see :func:`write_bag`).
+    """
+    folder = check_new_folder(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp's private mode is not what the user asked for
+    try:
+        written = set()
+        for name, ds in sets.items():
+            written.add(write_bag(ds, tmp / name, image_format=image_format, storage=storage,
+                                  progress=progress).to_toml())
+        if len(written) != 1:
+            raise ValueError("the sets' bags hold different topics; write them one by one "
+                             "with write_bag")
+        (tmp / "topics.toml").write_text(written.pop())
+        tmp.rename(folder)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return folder
