@@ -122,6 +122,8 @@ class _Importer:
             self.nearest.append("whiskers.theta")
         self.interp = [r for r in ("odometry.topic", "pose.topic", "base_pose.topic")
                        if r in self.buffers]
+        # packed whisker messages stamp their sub-samples before their arrival: wait for one
+        self.packed = {"whiskers.theta", "whiskers.xy"} if w.subsamples > 1 else set()
         self.pending: list = []
         self.kept: list = []
         self.instants: list = []
@@ -206,10 +208,12 @@ class _Importer:
         for role in self.nearest:
             if role in vals:
                 continue
-            if not final and self.now <= t + off:
+            buf = self.buffers[role]
+            reached = bool(buf.items) and buf.items[-1][0] >= t  # nothing nearer can come
+            if not (final or reached or (self.now > t + off and role not in self.packed)):
                 wait = True
                 continue
-            found = self.buffers[role].nearest(t)
+            found = buf.nearest(t)
             if found is None or found[0] > off:
                 return f"no {role} message within {self.cfg.max_offset:g} s"
             vals[role] = found
