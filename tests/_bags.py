@@ -108,8 +108,8 @@ def write_recording(path, *, kind="ros2", storage="sqlite3", seconds=2.0, subsam
                     t0_steps=0):
     """Write a recording; returns the list of (topic, type) written.
 
-    ``overrides``: {topic: (msgtype, callable(T, ns, k) -> message)} replaces a stream (for
-    the bad-input tests). Whisker steps run from ``t0_steps`` to ``seconds / STEP``.
+    ``overrides``: {topic: (msgtype, callable(T, ns) -> message) or None} replaces or leaves
+    out a stream (for the bad-input tests). Whisker steps run from ``t0_steps`` to ``seconds / STEP``.
     """
     from rosbags.typesys import Stores, get_typestore
 
@@ -134,8 +134,11 @@ def write_recording(path, *, kind="ros2", storage="sqlite3", seconds=2.0, subsam
                "/pose": "geometry_msgs/msg/Pose2D"}
     if flag:
         streams["/protracting"] = "std_msgs/msg/Bool"
-    for topic, (msgtype, _) in overrides.items():
-        streams[topic] = msgtype
+    for topic, override in overrides.items():  # None: the topic is left out
+        if override is None:
+            streams.pop(topic)
+        else:
+            streams[topic] = override[0]
     events = []  # (ns, order, topic, factory)
     n_steps = round(seconds / STEP)
     for k in range(t0_steps, n_steps + 1):

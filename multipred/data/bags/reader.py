@@ -88,7 +88,7 @@ def _array(msg, topic: str, width: int, subsamples: int, t: int) -> np.ndarray:
         raise BagError(f"topic {topic}: expected {want} values per message ({width} x "
                        f"subsamples = {subsamples}), got {data.size}")
     if not np.all(np.isfinite(data)):
-        raise BagError(f"topic {topic}: the message at {t / NS:.3f} s holds NaN or infinite "
+        raise BagError(f"topic {topic}: the message at record time {t / NS:.3f} s holds NaN or infinite "
                        "values")
     return data.reshape(subsamples, width)
 
@@ -100,7 +100,7 @@ def _pose(msg, topic: str, t: int) -> np.ndarray:
         pos, q = msg.pose.pose.position, msg.pose.pose.orientation
         p = np.array([pos.x, pos.y, yaw_from_quaternion(q.x, q.y, q.z, q.w)])
     if not np.all(np.isfinite(p)):
-        raise BagError(f"topic {topic}: the pose at {t / NS:.3f} s holds NaN or infinite values")
+        raise BagError(f"topic {topic}: the pose at record time {t / NS:.3f} s holds NaN or infinite values")
     return p
 
 
