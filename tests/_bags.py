@@ -174,7 +174,7 @@ def write_recording(path, *, kind="ros2", storage="sqlite3", seconds=2.0, subsam
             if topic not in streams:
                 continue
             if topic in overrides:
-                msgtype, factory = overrides[topic][0], overrides[topic][1]
+                factory = overrides[topic][1]
             writer.write(conns[topic], ns, ser(factory(T, ns), streams[topic]))
     return streams
 
