@@ -61,6 +61,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Your own data: own-data.md
+  - Your own robot: own-robot.md
   - On the robot: robot.md
   - Design:
       - MultiPredNet: pcn.md

@@ -348,6 +348,7 @@ def import_bags(paths, topics: Topics, *, name: str = "recording", progress: boo
             raise BagError(f"cannot read bag(s) {names} after {n} messages: "
                            f"{_one_line(exc)}") from exc
         finally:
+            bar.update(n % 1000)
             bar.close()
         imp.finish()
         start, end = int(reader.start_time), int(reader.end_time)
