@@ -159,3 +159,17 @@ def test_simulate_bag_import_round_trip(tmp_path, capsys):
     assert main(["simulate", "--suite", "physical", "--scale", "0.04", "--sets", "test1",
                  "--out", str(data), "--bag", str(bags), "--no-progress"]) == 2
     assert "--bag" in capsys.readouterr().err
+
+
+def test_help_and_lazy_rosbags():
+    """``import-bag --help`` explains itself, and importing the bag package (or multipred)
+    does not import rosbags."""
+    import subprocess
+    import sys
+
+    code = ("import sys, multipred, multipred.data.bags, multipred.cli.import_bag; "
+            "assert 'rosbags' not in sys.modules and 'cv2' not in sys.modules")
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
+    with pytest.raises(SystemExit) as e:
+        main(["import-bag", "--help"])
+    assert e.value.code == 0
