@@ -246,6 +246,17 @@ def test_written_bag_with_jpeg_and_the_preset(tmp_path):
     assert back.meta["poses_from"] == "pose"
 
 
+def test_written_bag_keeps_any_sample_times(tmp_path):
+    """Samples at irregular instants (at least a whisk apart), the first one early."""
+    ds = _dataset(n=4)
+    ds = Dataset(ds.visual, ds.tactile, ds.poses, times=[0.05, 1.3, 2.3, 5.0])
+    topics = write_bag(ds, tmp_path / "bag", image_format="png")
+    back = import_bags([tmp_path / "bag"], topics)
+    np.testing.assert_allclose(back.times, ds.times, atol=1e-9)
+    np.testing.assert_array_equal(back.tactile, ds.tactile)
+    np.testing.assert_array_equal(back.visual, ds.visual)
+
+
 def test_writer_refuses_bad_input(tmp_path):
     ds = _dataset()
     write_bag(ds, tmp_path / "bag")
@@ -257,6 +268,9 @@ def test_writer_refuses_bad_input(tmp_path):
     close = Dataset(ds.visual, ds.tactile, ds.poses, times=0.5 + 0.1 * np.arange(len(ds)))
     with pytest.raises(ValueError, match="less than one whisk"):
         write_bag(close, tmp_path / "b3")
+    with pytest.raises(ValueError, match="times.0. must be at least one whisker time step"):
+        write_bag(Dataset(ds.visual, ds.tactile, ds.poses, times=np.arange(len(ds)) * 1.0),
+                  tmp_path / "b5")
     with pytest.raises(ValueError, match="image_format"):
         write_bag(ds, tmp_path / "b4", image_format="gif")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bag"]

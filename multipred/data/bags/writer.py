@@ -15,7 +15,8 @@ stream is synthesised from what the Dataset holds, ``ticks_per_whisk`` time step
   (Pose2D), the base pose (Pose2D) and the contact flags (UInt8MultiArray), once per whisk at
   the sample's instant.
 
-Record times are the Dataset's ``times`` (seconds) plus ``start_ns``; a set joined from several
+Record times are the Dataset's ``times`` (seconds) plus ``start_ns``, and the bag's first
+message is at ``start_ns`` (so an import gives the same times back); a set joined from several
 recordings (``times`` restarting) is laid out one recording after the other, the next one
 starting one whisk after the last sample of the previous one.
 """
@@ -183,11 +184,14 @@ def write_bag(dataset: Dataset, path, *, topics: Topics | None = None,
     period = 1.0 / w["frequency"]
     dt, half = period / tpw, tpw // 2
     times = _layout_times(dataset.times, period)
-    if times[0] - half * dt < -1e-12:
-        raise ValueError(f"dataset.times[0] = {times[0]:.4f} s is earlier than half a whisk "
-                         f"({half * dt:.4f} s); the protraction before it has no time")
+    if times[0] < dt * (1 - 1e-9):
+        raise ValueError(f"dataset.times[0] must be at least one whisker time step "
+                         f"({dt:.4f} s; the protraction before the first sample needs time), "
+                         f"got {times[0]:.4f}")
+    # the first whisk starts no earlier than time 0, when the recording starts
+    first_k = -min(half, int(np.floor(times[0] / dt + 1e-9)))
     out_topics = replace(
-        topics, camera=replace(topics.camera, right=topics.camera.right
+        topics, whiskers=replace(topics.whiskers, subsamples=1), camera=replace(topics.camera, right=topics.camera.right
                                if dataset.visual_right is not None else None),
         odometry=topics.odometry if dataset.odometry is not None else None,
         base_pose=topics.base_pose if dataset.base_poses is not None else None,
@@ -220,7 +224,9 @@ def write_bag(dataset: Dataset, path, *, topics: Topics | None = None,
             bar = progress_bar(range(len(dataset)), enable=progress, desc="write-bag",
                                unit="sample")
             for i in bar:
-                first = -half if i == 0 else -half + 1
+                first = first_k if i == 0 else -half + 1
+                if i == 0 and times[0] + first * dt > 1e-9:  # the recording's first message
+                    put("whiskers.protracting", start_ns, ts.types["std_msgs/msg/Bool"](data=False))
                 for k in range(first, half + 1):
                     ns = start_ns + round((times[i] + k * dt) * NS)
                     if k == 0:
