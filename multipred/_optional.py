@@ -11,6 +11,7 @@ _EXTRAS = {
     "pybullet": ("pybullet", "sim"),
     "cv2": ("opencv-python-headless", "sim"),
     "rosbags": ("rosbags", "ros"),
+    "tomli": ("tomli", "ros"),
     "matplotlib": ("matplotlib", "plots"),
     "matplotlib.pyplot": ("matplotlib", "plots"),
 }

@@ -100,7 +100,8 @@ def _pose(msg, topic: str, t: int) -> np.ndarray:
         pos, q = msg.pose.pose.position, msg.pose.pose.orientation
         p = np.array([pos.x, pos.y, yaw_from_quaternion(q.x, q.y, q.z, q.w)])
     if not np.all(np.isfinite(p)):
-        raise BagError(f"topic {topic}: the pose at record time {t / NS:.3f} s holds NaN or infinite values")
+        raise BagError(f"topic {topic}: the pose at record time {t / NS:.3f} s holds NaN or "
+                       "infinite values")
     return p
 
 

@@ -228,7 +228,12 @@ def read_topics(path) -> Topics:
     BagError
         The file is missing, is not TOML, or has an unknown, missing or ill-typed key.
     """
-    import tomllib  # standard library since Python 3.11
+    try:
+        import tomllib  # standard library since Python 3.11
+    except ModuleNotFoundError:  # Python 3.10: the same parser as a package
+        from multipred._optional import require
+
+        tomllib = require("tomli", "reading topics files on Python 3.10")
 
     path = Path(path)
     if not path.is_file():
