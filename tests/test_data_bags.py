@@ -130,15 +130,18 @@ def test_rosbags_writers_give_the_oracle_samples(tmp_path, kind, storage, image,
     assert rep["camera_offset_s"]["max"] <= 0.5 / _bags.CAM_RATE + 1e-9
 
 
-def test_packed_subsamples_and_sampling_without_the_flag(tmp_path):
+@pytest.mark.parametrize("flag", [False, True])
+def test_packed_subsamples_with_and_without_the_flag(tmp_path, flag):
     path = tmp_path / "rec"
-    _bags.write_recording(path, subsamples=10, flag=False, image="mono8")
-    ds = import_bags([path], _topics(tmp_path, subsamples=10, flag=False))
+    _bags.write_recording(path, subsamples=10, flag=flag, image="mono8")
+    ds = import_bags([path], _topics(tmp_path, subsamples=10, flag=flag))
     exp = _bags.expected_samples()
-    assert ds.meta["import"]["sampling"].startswith("maximum of the mean angle")
+    assert ds.meta["import"]["sampling"].startswith(
+        "protraction flag" if flag else "maximum of the mean angle")
     np.testing.assert_array_equal(ds.tactile, exp["tactile"].astype(np.float32))
-    # the recording starts with its first message: the odometry at 3 ms (no flag at step 0)
-    np.testing.assert_allclose(ds.times, exp["times"] - _bags.ODOM_PHASE, atol=1e-9)
+    # the recording starts with its first message: the flag at step 0, else the odometry at 3 ms
+    start = 0.0 if flag else _bags.ODOM_PHASE
+    np.testing.assert_allclose(ds.times, exp["times"] - start, atol=1e-9)
     grey = _bags.frame(int(exp["frames"][0]), 45, 80)[..., :1]
     np.testing.assert_array_equal(ds.visual[0], np.repeat(grey, 3, axis=2))
 
