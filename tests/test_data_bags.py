@@ -277,3 +277,17 @@ def test_writer_refuses_bad_input(tmp_path):
     with pytest.raises(ValueError, match="image_format"):
         write_bag(ds, tmp_path / "b4", image_format="gif")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bag"]
+
+
+def test_suite_bags_all_or_nothing(tmp_path):
+    from multipred.data.bags.writer import write_suite_bags
+
+    good = _dataset(n=3)
+    bad = Dataset(good.visual, good.tactile, good.poses)  # no times: cannot be a bag
+    with pytest.raises(ValueError, match="dataset.times is needed"):
+        write_suite_bags({"train": good, "test1": bad}, tmp_path / "bags")
+    assert list(tmp_path.iterdir()) == []  # no folder, no temporary left behind
+    folder = write_suite_bags({"train": good, "test1": good.subset([0, 1])}, tmp_path / "bags")
+    assert sorted(p.name for p in folder.iterdir()) == ["test1", "topics.toml", "train"]
+    topics = read_topics(folder / "topics.toml")
+    assert len(import_bags([folder / "test1"], topics)) == 2
