@@ -10,6 +10,8 @@ _EXTRAS = {
     "torch": ("torch", "jmvae"),
     "pybullet": ("pybullet", "sim"),
     "cv2": ("opencv-python-headless", "sim"),
+    "rosbags": ("rosbags", "ros"),
+    "tomli": ("tomli", "ros"),
     "matplotlib": ("matplotlib", "plots"),
     "matplotlib.pyplot": ("matplotlib", "plots"),
 }

@@ -27,12 +27,16 @@ def add_arguments(parser) -> None:
                         help="generate only these sets (default: all)")
     parser.add_argument("--mat", action="store_true",
                         help="also write the authors' .mat layout (DIR/<set>/images.mat, ...)")
+    parser.add_argument("--bag", metavar="BAGS", default=None,
+                        help="also write every set as a ROS 2 bag, BAGS/<set>/, with "
+                             "BAGS/topics.toml for 'multipred import-bag' (needs the 'ros' extra)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-diagnostics", action="store_true",
                         help="skip the per-set data diagnostics (contact share, raw-feature RSA)")
 
 
 def run(args) -> int:
+    from multipred._optional import require
     from multipred._record import write_record
     from multipred.cli._output import check_folder_output, writing
     from multipred.data.matlab import write_matlab
@@ -50,9 +54,16 @@ def run(args) -> int:
         if unknown:
             raise ValueError(f"--sets {' '.join(unknown)}: not a set of suite {args.suite!r} "
                              f"(its sets: {', '.join(known)})")
+    if args.bag is not None:
+        from multipred.data.bags.writer import check_new_folder, write_suite_bags
+
+        require("rosbags", "simulate --bag")
+        check_new_folder(args.bag)
     out = check_folder_output(args.out, command="simulate", data_output=True)
     with writing(out):
         suite = _simulate(args, out, generate_suite, write_matlab)
+        if args.bag is not None:
+            print(f"bags: {write_suite_bags(suite, args.bag)}/<set>/ and topics.toml")
         files = [f"{n}.npz" for n in suite]
         if args.mat:
             files += [p.relative_to(out).as_posix() for n in suite for p in (out / n).iterdir()
