@@ -27,6 +27,7 @@ COLOURS = {
 WALL_THICKNESS = 0.05
 WALL_HEIGHT = 0.6
 OBJECT_HEIGHT = 0.6
+GRID_STEP = 0.05  # node spacing (m) of the grid behind Arena.clearance_bound
 
 
 @dataclass(frozen=True)
@@ -139,6 +140,32 @@ class Arena:
             d = np.hypot(pts[:, None, 0] - cc[None, :, 0], pts[:, None, 1] - cc[None, :, 1]) - cr
             best = np.minimum(best, d.min(axis=1))
         return best
+
+    def clearance_bound(self, x: float, y: float) -> float:
+        """A lower bound on :meth:`distance` at the point (x, y), fast for one point.
+
+        The distance is read at the nearest node of a grid (``GRID_STEP`` metres, computed
+        once per arena) and lowered by half the cell diagonal: the distance to a set of
+        shapes changes by at most the distance moved, so the result never exceeds the true
+        distance. Points off the grid get the exact :meth:`distance`.
+        """
+        grid = getattr(self, "_grid", None)
+        if grid is None:
+            grid = self._grid = self._clearance_grid()
+        x0, y0, values = grid
+        i, j = round((x - x0) / GRID_STEP), round((y - y0) / GRID_STEP)
+        if 0 <= i < values.shape[0] and 0 <= j < values.shape[1]:
+            return float(values[i, j]) - GRID_STEP * 0.7072
+        return float(self.distance([[x, y]])[0])
+
+    def _clearance_grid(self):
+        xmin, xmax, ymin, ymax = self.bounds
+        xs = np.arange(xmin - 0.5, xmax + 0.5 + GRID_STEP, GRID_STEP)
+        ys = np.arange(ymin - 0.5, ymax + 0.5 + GRID_STEP, GRID_STEP)
+        nodes = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)
+        values = np.concatenate([self.distance(nodes[k:k + 4096])
+                                 for k in range(0, len(nodes), 4096)])
+        return float(xs[0]), float(ys[0]), values.reshape(len(xs), len(ys))
 
     def inside(self, points) -> np.ndarray:
         """True for points inside the boundary."""

@@ -3,9 +3,11 @@
 Each tick (``1 / (frequency * ticks_per_whisk)`` seconds, 25 ms by default) runs, in order:
 behaviour (attention picks the configuration to try), physics (kinematic collision-checked move
 of base and neck), rays (the 24 whisker shafts in one ``rayTestBatch``, contact inhibition and
-deflection), behaviour again (contacts into the salience map, orient decisions). At each whisk's
-peak protraction a sample is taken: both eyes are rendered and the tactile vector, head pose,
-base pose, odometry, contact flags and time are stored. Wall-clock time spent in each part is
+deflection; the cast is skipped when the world is provably out of the whiskers' reach),
+behaviour again (contacts into the salience map, orient decisions). At each whisk's peak
+protraction a sample is taken: both eyes are rendered, the base's infrared ring is read
+(:mod:`simulation.infrared`), and the tactile vector, the nine ranges, head pose, base pose,
+odometry, contact flags and time are stored. Wall-clock time spent in each part is
 accumulated in :attr:`WhiskEyeSim.timings` (never in the data, so files stay bit-identical).
 """
 
@@ -22,6 +24,7 @@ from multipred.data.dataset import Dataset, wrap_angle
 from simulation import _pb
 from simulation.attention import AttentionConfig, TactileAttention
 from simulation.cameras import CameraConfig, Eyes
+from simulation.infrared import InfraredConfig, InfraredRing
 from simulation.robot import WORLD_MASK, Robot, RobotGeometry
 from simulation.whiskers import WhiskerArray, WhiskerConfig, peak_reach
 
@@ -44,7 +47,7 @@ class WhiskEyeSim:
     seed : int
         Seeds every random choice (behaviour noise, sensor noise, odometry), so that the same
         calls give the same bytes.
-    whiskers, cameras, attention, odometry : config dataclasses, optional
+    whiskers, cameras, attention, odometry, infrared : config dataclasses, optional
     ticks_per_whisk : int
         Simulation ticks per whisk cycle (even; default 40, i.e. 25 ms at 1 Hz).
     clearance : float
@@ -60,7 +63,7 @@ class WhiskEyeSim:
     def __init__(self, arena, seed: int = 0, *, whiskers: WhiskerConfig | None = None,
                  cameras: CameraConfig | None = None, attention: AttentionConfig | None = None,
                  odometry: OdometryConfig | None = None, ticks_per_whisk: int = 40,
-                 clearance: float = 0.01):
+                 clearance: float = 0.01, infrared: InfraredConfig | None = None):
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
         tpw = check_positive_int(ticks_per_whisk, "ticks_per_whisk", minimum=4)
@@ -71,18 +74,24 @@ class WhiskEyeSim:
         self.camera_cfg = cameras or CameraConfig()
         self.attention_cfg = attention or AttentionConfig()
         self.odometry_cfg = odometry or OdometryConfig()
+        self.infrared_cfg = infrared or InfraredConfig()
         self.dt = 1.0 / (self.whisker_cfg.frequency * tpw)
         self.client = _pb.connect()
         try:
             self.world, self.floor = arena.build(self.client)
             self.robot = Robot(self.client, self.world, RobotGeometry(), clearance=clearance)
-            self.whiskers = WhiskerArray(self.client, self.whisker_cfg)
+            self.whiskers = WhiskerArray(self.client, self.whisker_cfg, arena=arena)
             self.eyes = Eyes(self.client, self.camera_cfg)
+            self.infrared = InfraredRing(self.client, self.robot.geom.base_radius,
+                                         self.infrared_cfg)
         except BaseException:
             _pb.disconnect(self.client)
             raise
         self.rng = np.random.default_rng(self.seed)
-        self.timings = {"physics": 0.0, "rays": 0.0, "rendering": 0.0, "behaviour": 0.0}
+        # the infrared noise has its own stream, so the other senses keep their bytes
+        self.range_rng = np.random.default_rng([self.seed, 1])
+        self.timings = {"physics": 0.0, "rays": 0.0, "rendering": 0.0, "behaviour": 0.0,
+                        "range": 0.0}
         self.n_recorded = 0
         self.behaviour = None
 
@@ -119,6 +128,7 @@ class WhiskEyeSim:
         return {"whiskers": self.whisker_cfg.to_dict(), "cameras": self.camera_cfg.to_dict(),
                 "attention": self.attention_cfg.to_dict(),
                 "odometry": dict(vars(self.odometry_cfg)),
+                "infrared": self.infrared_cfg.to_dict(),
                 "robot": self.robot.geom.to_dict(), "ticks_per_whisk": self.ticks_per_whisk,
                 "clearance": self.robot.clearance, "renderer": "ER_TINY_RENDERER"}
 
@@ -170,7 +180,9 @@ class WhiskEyeSim:
         h, w = self.camera_cfg.height, self.camera_cfg.width
         out = {"visual": np.zeros((n, h, w, 3), np.uint8),
                "visual_right": np.zeros((n, h, w, 3), np.uint8),
-               "tactile": np.zeros((n, 72), np.float32), "poses": np.zeros((n, 3)),
+               "tactile": np.zeros((n, 72), np.float32),
+               "range": np.zeros((n, self.infrared_cfg.n_sensors), np.float32),
+               "poses": np.zeros((n, 3)),
                "base_poses": np.zeros((n, 3)), "odometry": np.zeros((n, 3)),
                "contacts": np.zeros((n, 24), bool), "times": np.zeros(n)}
         odo = np.array([x0, y0, th0])
@@ -210,6 +222,8 @@ class WhiskEyeSim:
                     c6 = clock()
                     T["rendering"] += c6 - c5
                     i = taken
+                    out["range"][i] = self.infrared.reading(robot.base_pose(), self.range_rng)
+                    T["range"] += clock() - c6
                     out["visual"][i], out["visual_right"][i] = left, right
                     out["tactile"][i] = wh.reading(self.rng)
                     out["poses"][i] = head_pose

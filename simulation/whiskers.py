@@ -33,6 +33,8 @@ from simulation._pb import pybullet
 from simulation.robot import WORLD_MASK
 
 N_WHISKERS, N_COLUMNS, N_ROWS = 24, 4, 6
+#: metres added to the reach before rays are skipped (covers Bullet's collision margins)
+RAY_MARGIN = 0.06
 
 
 @dataclass(frozen=True)
@@ -141,10 +143,15 @@ class WhiskerArray:
     config : WhiskerConfig, optional
     """
 
-    def __init__(self, client: int, config: WhiskerConfig | None = None):
+    def __init__(self, client: int, config: WhiskerConfig | None = None, *, arena=None):
         self.client = client
         self.cfg = config or WhiskerConfig()
         self.layout = whisker_layout(self.cfg)
+        self.arena = arena
+        lay = self.layout
+        # no shaft point lies farther than this from the head frame's origin (plus the margin)
+        self._reach = float(np.max(np.linalg.norm(lay["base"], axis=1) + lay["length"])) \
+            + RAY_MARGIN
         self.theta = np.full(N_WHISKERS, float(drive_angle(self.cfg, 0.0)))
         self.depth = np.zeros(N_WHISKERS)
         self.defl = np.zeros((N_WHISKERS, 2))
@@ -152,7 +159,6 @@ class WhiskerArray:
         self.contact_point = np.zeros((N_WHISKERS, 3))
         k = self.cfg.n_segments
         self._seg = np.arange(k + 1) / k  # fractions of the shaft at the segment ends
-        lay = self.layout
         self._stack = np.concatenate([lay["base"], lay["forward"], lay["lateral"], lay["normal"]])
 
     # -- geometry in the world ---------------------------------------------------------------
@@ -184,17 +190,27 @@ class WhiskerArray:
         s = np.full(N_WHISKERS, np.inf)
         point = np.zeros((N_WHISKERS, 3))
         normal = np.zeros((N_WHISKERS, 3))
-        for i, res in enumerate(results):
-            if res[0] < 0:
-                continue
+        for i in [i for i, res in enumerate(results) if res[0] >= 0]:
             w, seg = divmod(i, k)
             if hit[w]:
                 continue
+            res = results[i]
             hit[w] = True
             s[w] = (seg + res[2]) * length[w] / k
             point[w] = res[3]
             normal[w] = res[4]
         return hit, s, point, normal
+
+    def out_of_reach(self, head_pos) -> bool:
+        """True when no shaft can touch anything: the world is provably out of reach.
+
+        Needs the ``arena`` (its pieces are the whole world besides the floor): the head is
+        farther than the longest reach (plus ``RAY_MARGIN``) from every piece and from the
+        floor. Casting the rays then finds nothing, so skipping them changes no result.
+        """
+        if self.arena is None or head_pos[2] <= self._reach:
+            return False
+        return self.arena.clearance_bound(head_pos[0], head_pos[1]) > self._reach
 
     # -- the tick -----------------------------------------------------------------------------
     def step(self, t: float, head_pos, head_rot) -> None:
@@ -207,6 +223,12 @@ class WhiskerArray:
         held = protract & self.contact
         if held.any():
             cand[held] = np.minimum(drive[held], prev[held] + cfg.probe_step)
+        if self.out_of_reach(head_pos):  # nothing touched: free whiskers follow the drive
+            self.theta, self.contact = cand, np.zeros(N_WHISKERS, dtype=bool)
+            self.depth = np.zeros(N_WHISKERS)
+            self.defl = np.zeros((N_WHISKERS, 2))
+            self.contact_point = np.zeros((N_WHISKERS, 3))
+            return
         base, fwd, lat, nrm = self._world(head_pos, head_rot)
         d, ex = self._direction(cand, fwd, lat)
         hit, s, point, normal = self.cast(base, d)

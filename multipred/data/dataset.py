@@ -16,6 +16,8 @@ field                     shape, dtype            meaning
 ``base_poses``            (n, 3) float64          ground-truth base pose (optional)
 ``contacts``              (n, 24) bool            whisker touching something (optional)
 ``times``                 (n,) float64            seconds since the start of the recording
+``range``                 (n, 9) float32          the base's 9 infrared distances (m, >= 0;
+                                                  optional; data version 3 and later)
 ========================  ======================  ==============================================
 
 plus ``meta``, a JSON-able dict (suite, set name, seed, simulator settings, version).
@@ -33,9 +35,10 @@ import numpy as np
 from multipred._io import FileFormatError, load_npz, save_npz
 
 FORMAT = "multipred.Dataset"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the optional ``range`` field (files of version 1 load unchanged)
 N_TACTILE = 72
 N_WHISKERS = 24
+N_RANGE = 9
 
 #: optional per-sample fields: name -> (trailing shape or None for "same as visual", dtype)
 _OPTIONAL = {
@@ -44,6 +47,7 @@ _OPTIONAL = {
     "base_poses": ((3,), np.float64),
     "contacts": ((N_WHISKERS,), np.bool_),
     "times": ((), np.float64),
+    "range": ((N_RANGE,), np.float32),
 }
 FIELDS = ("visual", "tactile", "poses") + tuple(_OPTIONAL)
 
@@ -92,8 +96,9 @@ class Dataset:
         Raw tactile vectors in the authors' order; stored as float32.
     poses : array_like, (n, 3)
         Ground-truth head poses; theta is wrapped to [-pi, pi).
-    visual_right, odometry, base_poses, contacts, times : array_like, optional
-        Optional per-sample fields (see the module docstring).
+    visual_right, odometry, base_poses, contacts, times, range : array_like, optional
+        Optional per-sample fields (see the module docstring); ``range`` holds distances in
+        metres and must not be negative.
     meta : dict, optional
         JSON-able description (suite, set, seed, simulator settings, version).
 
@@ -104,7 +109,8 @@ class Dataset:
     """
 
     def __init__(self, visual, tactile, poses, *, visual_right=None, odometry=None,
-                 base_poses=None, contacts=None, times=None, meta: Mapping | None = None):
+                 base_poses=None, contacts=None, times=None, range=None,
+                 meta: Mapping | None = None):
         self.visual = _as_images(visual, "visual")
         n = self.visual.shape[0]
         if n < 1:
@@ -115,7 +121,7 @@ class Dataset:
         poses[:, 2] = wrap_angle(poses[:, 2])
         self.poses = poses
         given = {"visual_right": visual_right, "odometry": odometry, "base_poses": base_poses,
-                 "contacts": contacts, "times": times}
+                 "contacts": contacts, "times": times, "range": range}
         for key, value in given.items():
             if value is None:
                 setattr(self, key, None)
@@ -128,6 +134,9 @@ class Dataset:
                                      f"got {arr.shape}")
             else:
                 arr = _as_float(value, key, tail, dtype)
+            if key == "range" and arr.size and float(arr.min()) < 0:
+                raise ValueError(f"range must hold distances >= 0 m, got a minimum of "
+                                 f"{float(arr.min())}")
             setattr(self, key, arr)
         for key in FIELDS:
             arr = getattr(self, key)

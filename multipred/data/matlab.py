@@ -11,9 +11,10 @@
 The tactile vector is ``concat(theta.reshape(-1, N).T, xy.reshape(-1, N).T)`` in C order, so
 whisker ``w = column * 6 + row`` sits at tactile index ``w`` (angle), ``24 + w`` (x) and
 ``48 + w`` (y). Writing also stores the fields the authors' layout has no place for
-(``images_right.mat``, ``odometry.mat``, ``base_poses.mat``, ``contacts.mat``, ``times.mat`` and
-``meta.json``); their scripts ignore them and :func:`read_matlab` restores them, so a round trip
-is exact.
+(``images_right.mat``, ``odometry.mat``, ``base_poses.mat``, ``contacts.mat``, ``times.mat``,
+``range.mat`` and ``meta.json``); their scripts ignore them and :func:`read_matlab` restores them,
+so a round trip is exact. ``range.mat``, variable ``range``: N x 9 single-precision infrared
+distances in metres (the base's ring, sensor 0 straight ahead, then counter-clockwise).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from multipred.data.dataset import N_TACTILE, Dataset
 
 _CORE = ("images", "theta", "xy", "poses")
 _EXTRA = {"images_right": "visual_right", "odometry": "odometry", "base_poses": "base_poses",
-          "contacts": "contacts", "times": "times"}
+          "contacts": "contacts", "times": "times", "range": "range"}
 
 
 def is_matlab_set(folder) -> bool:
