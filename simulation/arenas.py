@@ -27,7 +27,8 @@ COLOURS = {
 WALL_THICKNESS = 0.05
 WALL_HEIGHT = 0.6
 OBJECT_HEIGHT = 0.6
-GRID_STEP = 0.05  # node spacing (m) of the grid behind Arena.clearance_bound
+GRID_STEP = 0.02  # node spacing (m) of the grid behind Arena.clearance_bound
+GRID_CAP = 0.5    # the grid's values stop growing at this distance (m)
 
 
 @dataclass(frozen=True)
@@ -141,31 +142,50 @@ class Arena:
             best = np.minimum(best, d.min(axis=1))
         return best
 
-    def clearance_bound(self, x: float, y: float) -> float:
-        """A lower bound on :meth:`distance` at the point (x, y), fast for one point.
+    def clearance_bound(self, points) -> np.ndarray:
+        """A lower bound on :meth:`distance` at each point, fast for a few points.
 
         The distance is read at the nearest node of a grid (``GRID_STEP`` metres, computed
-        once per arena) and lowered by half the cell diagonal: the distance to a set of
-        shapes changes by at most the distance moved, so the result never exceeds the true
-        distance. Points off the grid get the exact :meth:`distance`.
+        once per arena, capped at ``GRID_CAP``) and lowered by half the cell diagonal: the
+        distance to a set of shapes changes by at most the distance moved, so the result never
+        exceeds the true distance. Points off the grid get the exact :meth:`distance`.
         """
+        pts = np.atleast_2d(np.asarray(points, dtype=np.float64))[:, :2]
         grid = getattr(self, "_grid", None)
         if grid is None:
             grid = self._grid = self._clearance_grid()
         x0, y0, values = grid
-        i, j = round((x - x0) / GRID_STEP), round((y - y0) / GRID_STEP)
-        if 0 <= i < values.shape[0] and 0 <= j < values.shape[1]:
-            return float(values[i, j]) - GRID_STEP * 0.7072
-        return float(self.distance([[x, y]])[0])
+        i = np.rint((pts[:, 0] - x0) / GRID_STEP).astype(np.intp)
+        j = np.rint((pts[:, 1] - y0) / GRID_STEP).astype(np.intp)
+        on = (i >= 0) & (i < values.shape[0]) & (j >= 0) & (j < values.shape[1])
+        if on.all():
+            return values[i, j] - GRID_STEP * 0.7072
+        out = np.empty(len(pts))
+        out[on] = values[i[on], j[on]] - GRID_STEP * 0.7072
+        out[~on] = self.distance(pts[~on])
+        return out
 
     def _clearance_grid(self):
+        """Distance to the nearest piece at every grid node, capped at ``GRID_CAP`` metres.
+
+        Each piece updates only the nodes within ``GRID_CAP`` of its bounding circle; the
+        others keep the cap, which is no more than their true distance.
+        """
         xmin, xmax, ymin, ymax = self.bounds
         xs = np.arange(xmin - 0.5, xmax + 0.5 + GRID_STEP, GRID_STEP)
         ys = np.arange(ymin - 0.5, ymax + 0.5 + GRID_STEP, GRID_STEP)
-        nodes = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1).reshape(-1, 2)
-        values = np.concatenate([self.distance(nodes[k:k + 4096])
-                                 for k in range(0, len(nodes), 4096)])
-        return float(xs[0]), float(ys[0]), values.reshape(len(xs), len(ys))
+        values = np.full((len(xs), len(ys)), GRID_CAP)
+        for piece in self.pieces:
+            r = (np.hypot(*piece.size) / 2 if piece.kind == "box" else piece.radius) + GRID_CAP
+            i0, i1 = np.searchsorted(xs, [piece.x - r, piece.x + r])
+            j0, j1 = np.searchsorted(ys, [piece.y - r, piece.y + r])
+            if i0 >= i1 or j0 >= j1:
+                continue
+            gx, gy = np.meshgrid(xs[i0:i1], ys[j0:j1], indexing="ij")
+            d = Arena("piece", "-", self.boundary, [piece]).distance(
+                np.column_stack([gx.ravel(), gy.ravel()])).reshape(gx.shape)
+            np.minimum(values[i0:i1, j0:j1], d, out=values[i0:i1, j0:j1])
+        return float(xs[0]), float(ys[0]), values
 
     def inside(self, points) -> np.ndarray:
         """True for points inside the boundary."""

@@ -11,7 +11,9 @@ up-outward, by ``row_tilt``); its angle off the forward axis is ``splay - theta`
 
 Drive: ``theta_drive = A cos(2 pi f t + pi) + bias`` (peak protraction at t = (k + 1/2) / f),
 limited to the joint range. Every tick, the shafts (straight, ``n_segments`` ray segments each,
-all whiskers in ONE ``rayTestBatch``) are cast against the world at their proposed angles.
+all whiskers in ONE ``rayTestBatch``) are cast against the world at their proposed angles;
+segments that the arena's 2-D geometry proves clear of everything are left out of the batch
+(and the whole cast when the head is out of reach), which changes no result.
 Contact: the penetration depth is how far the tip of the straight shaft lies beyond the touched
 surface's tangent plane; a protracting whisker is stopped where the depth reaches
 ``contact_depth`` (found by bisection on the plane of the hit, between the previous and the
@@ -29,12 +31,13 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from simulation._kernels import bisect_contact
 from simulation._pb import pybullet
 from simulation.robot import WORLD_MASK
 
 N_WHISKERS, N_COLUMNS, N_ROWS = 24, 4, 6
 #: metres added to the reach before rays are skipped (covers Bullet's collision margins)
-RAY_MARGIN = 0.06
+RAY_MARGIN = 0.03
 
 
 @dataclass(frozen=True)
@@ -152,6 +155,9 @@ class WhiskerArray:
         # no shaft point lies farther than this from the head frame's origin (plus the margin)
         self._reach = float(np.max(np.linalg.norm(lay["base"], axis=1) + lay["length"])) \
             + RAY_MARGIN
+        # per ray of the batch (whisker-major): half the segment's length plus the margin
+        self._half_segment = np.repeat(lay["length"] / (2 * self.cfg.n_segments),
+                                       self.cfg.n_segments) + RAY_MARGIN
         self.theta = np.full(N_WHISKERS, float(drive_angle(self.cfg, 0.0)))
         self.depth = np.zeros(N_WHISKERS)
         self.defl = np.zeros((N_WHISKERS, 2))
@@ -176,6 +182,10 @@ class WhiskerArray:
     def cast(self, base, d):
         """Cast every shaft (world bases and unit directions) in one ray batch; first hits.
 
+        With an ``arena``, a segment that provably touches nothing (its midpoint farther from
+        every piece and from the floor than half its length plus ``RAY_MARGIN``) is left out
+        of the batch: each ray's result is independent of the others, so this changes nothing.
+
         Returns ``(hit, s, point, normal)``: bool (24,), distance along the shaft (24,),
         hit points (24, 3) and surface normals (24, 3).
         """
@@ -184,17 +194,27 @@ class WhiskerArray:
         ends = base[:, None, :] + (length[:, None, None] * self._seg[None, :, None]) * d[:, None]
         k = self.cfg.n_segments
         starts, stops = ends[:, :-1].reshape(-1, 3), ends[:, 1:].reshape(-1, 3)
-        results = p.rayTestBatch(starts, stops, collisionFilterMask=WORLD_MASK, numThreads=1,
-                                 physicsClientId=self.client)
         hit = np.zeros(N_WHISKERS, dtype=bool)
         s = np.full(N_WHISKERS, np.inf)
         point = np.zeros((N_WHISKERS, 3))
         normal = np.zeros((N_WHISKERS, 3))
-        for i in [i for i, res in enumerate(results) if res[0] >= 0]:
+        rays = None
+        if self.arena is not None:
+            mid = 0.5 * (starts + stops)
+            reach = self._half_segment
+            rays = np.flatnonzero((mid[:, 2] <= reach)
+                                  | (self.arena.clearance_bound(mid) <= reach))
+            if not rays.size:
+                return hit, s, point, normal
+            starts, stops = starts[rays], stops[rays]
+        results = p.rayTestBatch(starts, stops, collisionFilterMask=WORLD_MASK, numThreads=1,
+                                 physicsClientId=self.client)
+        for j in [j for j, res in enumerate(results) if res[0] >= 0]:
+            i = j if rays is None else int(rays[j])
             w, seg = divmod(i, k)
             if hit[w]:
                 continue
-            res = results[i]
+            res = results[j]
             hit[w] = True
             s[w] = (seg + res[2]) * length[w] / k
             point[w] = res[3]
@@ -210,7 +230,7 @@ class WhiskerArray:
         """
         if self.arena is None or head_pos[2] <= self._reach:
             return False
-        return self.arena.clearance_bound(head_pos[0], head_pos[1]) > self._reach
+        return bool(self.arena.clearance_bound(head_pos)[0] > self._reach)
 
     # -- the tick -----------------------------------------------------------------------------
     def step(self, t: float, head_pos, head_rot) -> None:
@@ -265,25 +285,11 @@ class WhiskerArray:
 
     def _bisect(self, idx, lo_theta, hi_theta, point, normal, base, fwd, lat, n_iter=18):
         """Angles in [lo, hi] where the tip depth beyond the hit plane equals contact_depth."""
-        lo, hi = lo_theta[idx].copy(), hi_theta[idx].copy()
         p, n = point[idx], normal[idx]
-        f, lt, b = fwd[idx], lat[idx], base[idx]
-        length = self.layout["length"][idx]
-        h_b = ((b - p) * n).sum(1)
-        fn, ln = (f * n).sum(1), (lt * n).sum(1)
-
-        def depth_at(theta):
-            phi = self.cfg.splay - theta
-            return -length * (np.cos(phi) * fn + np.sin(phi) * ln) - h_b
-
-        target = self.cfg.contact_depth
-        already = depth_at(lo) >= target
-        for _ in range(n_iter):
-            mid = 0.5 * (lo + hi)
-            deeper = depth_at(mid) >= target
-            hi = np.where(deeper, mid, hi)
-            lo = np.where(deeper, lo, mid)
-        return np.where(already, lo_theta[idx], lo)
+        h_b = ((base[idx] - p) * n).sum(1)
+        fn, ln = (fwd[idx] * n).sum(1), (lat[idx] * n).sum(1)
+        return bisect_contact(lo_theta[idx], hi_theta[idx], self.layout["length"][idx], fn, ln,
+                              h_b, float(self.cfg.splay), float(self.cfg.contact_depth), n_iter)
 
     # -- readout ----------------------------------------------------------------------------------
     def reading(self, rng: np.random.Generator) -> np.ndarray:

@@ -17,11 +17,12 @@ from scipy import stats
 
 from multipred._validation import check_array, check_positive_float, check_positive_int
 from multipred.analysis.controls import random_control
-from multipred.analysis.rdm import pose_rdm, representation_rdm
+from multipred.analysis.rdm import METRICS, pose_rdm, representation_rdm
 from multipred.analysis.rsa import rsa
 
 #: the name under which the random control is reported
 RANDOM = "random"
+_SENSE = {"tactile": "touch", "range": "range"}
 
 
 def contact_statistics(contacts) -> dict:
@@ -56,7 +57,8 @@ def _rsa_summary(res) -> dict:
 
 
 def set_diagnostics(features: Mapping, poses, contacts=None, *, alpha: float = 0.001,
-                    random_dim: int = 100, seed=0) -> tuple[dict, dict]:
+                    random_dim: int = 100, seed=0,
+                    metrics: Mapping | None = None) -> tuple[dict, dict]:
     """Diagnostics of one data set.
 
     Parameters
@@ -74,13 +76,18 @@ def set_diagnostics(features: Mapping, poses, contacts=None, *, alpha: float = 0
         Width of the random control (paper: 100).
     seed : int
         Seed of the random control.
+    metrics : dict, optional
+        Modality -> RDM metric (``"correlation"``, ``"cosine"`` or ``"euclidean"``); a modality
+        not named uses ``"correlation"`` (``1 - Pearson``). Distances in common physical units
+        (e.g. the infrared ``"range"`` in metres, whose all-clear reading is the same value
+        on every sensor) are compared with ``"euclidean"``.
 
     Returns
     -------
     summary : dict
         ``n`` (samples in the RSA), ``n_constant`` (samples left out of the RSA because their
-        features are constant in some modality, e.g. a camera frame filled by one wall: the
-        ``1 - Pearson`` distance is undefined for them), the contact statistics (over all
+        features are constant in some modality compared by correlation, e.g. a camera frame
+        filled by one wall: the ``1 - Pearson`` distance is undefined for them), the contact statistics (over all
         samples), ``rsa`` (per modality and ``"random"``: mean rho and fraction significant)
         and ``above_random`` (per modality: the one-sided Wilcoxon signed-rank p of
         "per-sample rho above the random control's").
@@ -96,6 +103,13 @@ def set_diagnostics(features: Mapping, poses, contacts=None, *, alpha: float = 0
     if RANDOM in features:
         raise ValueError(f"features must not contain a modality named {RANDOM!r} "
                          "(that name is the random control's)")
+    metrics = dict(metrics or {})
+    for name, metric in metrics.items():
+        if name not in features:
+            raise ValueError(f"metrics names {name!r}, which is not in features "
+                             f"{sorted(features)}")
+        if metric not in METRICS:
+            raise ValueError(f"metrics[{name!r}] must be one of {METRICS}, got {metric!r}")
     poses = check_array(poses, "poses", ndim=2, n_features=3, dtype=np.float64)
     n = poses.shape[0]
     summary: dict = {}
@@ -111,8 +125,12 @@ def set_diagnostics(features: Mapping, poses, contacts=None, *, alpha: float = 0
             raise ValueError(f"features[{name!r}] has {x.shape[0]} rows, poses has {n}")
         reps[name] = x
     keep = np.ones(n, bool)
-    for x in reps.values():
-        keep &= ~_constant_rows(x)
+    for name, x in reps.items():
+        metric = metrics.get(name, "correlation")
+        if metric == "correlation":
+            keep &= ~_constant_rows(x)
+        elif metric == "cosine":
+            keep &= ~_constant_rows(x, about_mean=False)
     m = int(keep.sum())
     if m < 3:
         raise ValueError(f"poses must hold at least 3 samples with non-constant features for an "
@@ -123,7 +141,8 @@ def set_diagnostics(features: Mapping, poses, contacts=None, *, alpha: float = 0
     P = pose_rdm(poses[keep])
     rho, summary["rsa"] = {}, {}
     for name, x in reps.items():
-        res = rsa(representation_rdm(x), P, alpha=alpha, n_boot=0)
+        res = rsa(representation_rdm(x, metric=metrics.get(name, "correlation")), P,
+                  alpha=alpha, n_boot=0)
         rho[name] = np.asarray(res.rho)
         summary["rsa"][name] = _rsa_summary(res)
     summary["above_random"] = {name: _wilcoxon_greater(rho[name], rho[RANDOM])
@@ -131,10 +150,11 @@ def set_diagnostics(features: Mapping, poses, contacts=None, *, alpha: float = 0
     return summary, rho
 
 
-def _constant_rows(x: np.ndarray) -> np.ndarray:
-    """Rows whose values are all equal (the test the correlation distance refuses)."""
+def _constant_rows(x: np.ndarray, about_mean: bool = True) -> np.ndarray:
+    """Rows whose values are all equal (the test the correlation distance refuses), or with
+    ``about_mean=False`` all zero (the cosine distance's)."""
     x = np.asarray(x, dtype=np.float64)
-    c = x - x.mean(axis=1, keepdims=True)
+    c = x - x.mean(axis=1, keepdims=True) if about_mean else x
     return np.sqrt(np.einsum("ij,ij->i", c, c)) <= 1e-12 * max(1.0, float(np.abs(x).max()))
 
 
@@ -154,7 +174,7 @@ def data_diagnostics(sets: Mapping, *, alpha: float = 0.001, random_dim: int = 1
     ----------
     sets : dict
         Set name -> dict with ``"features"`` (modality -> ``(n, d)`` array), ``"poses"`` and
-        optionally ``"contacts"``.
+        optionally ``"contacts"`` and ``"metrics"`` (see :func:`set_diagnostics`).
     alpha, random_dim, seed
         As in :func:`set_diagnostics`; each set's random control is drawn with ``seed``.
 
@@ -171,15 +191,18 @@ def data_diagnostics(sets: Mapping, *, alpha: float = 0.001, random_dim: int = 1
             raise ValueError(f"sets[{name!r}] must be a dict with 'features' and 'poses' "
                              "(and optionally 'contacts')")
         out[name] = set_diagnostics(s["features"], s["poses"], s.get("contacts"), alpha=alpha,
-                                    random_dim=random_dim, seed=seed)[0]
+                                    random_dim=random_dim, seed=seed,
+                                    metrics=s.get("metrics"))[0]
     return out
 
 
 def format_diagnostics(diag: Mapping, alpha: float = 0.001) -> list[str]:
     """Plain-text table lines of :func:`data_diagnostics` output (for consoles and reports)."""
     names = [m for m in next(iter(diag.values()))["rsa"]] if diag else []
+    tests = [m for m in ("tactile", "range") if m in names]
     head = f"{'set':<8}{'n':>6}{'contact':>9}{'whiskers':>9}" + "".join(
-        f"{m + ' rho/sig':>20}" for m in names) + "  touch > random (p)"
+        f"{m + ' rho/sig':>20}" for m in names) + "".join(
+        f"  {_SENSE[m]} > random (p)" for m in tests)
     lines = [head]
     for set_name, d in diag.items():
         row = f"{set_name:<8}{d['n']:>6}"
@@ -189,7 +212,10 @@ def format_diagnostics(diag: Mapping, alpha: float = 0.001) -> list[str]:
         for m in names:
             r = d["rsa"][m]
             row += f"{r['mean_rho']:>12.3f} /{100 * r['fraction_significant']:>5.1f}%"
-        p = d["above_random"].get("tactile")
-        row += "" if p is None else f"  {p:.1e}{' yes' if p < alpha else ' NO'}"
+        for m in tests:
+            p = d["above_random"].get(m)
+            width = len(f"  {_SENSE[m]} > random (p)")
+            cell = "-" if p is None else f"{p:.1e}{' yes' if p < alpha else ' NO'}"
+            row += f"{cell:>{width}}"
         lines.append(row)
     return lines
