@@ -151,19 +151,30 @@ class Arena:
         exceeds the true distance. Points off the grid get the exact :meth:`distance`.
         """
         pts = np.atleast_2d(np.asarray(points, dtype=np.float64))[:, :2]
+        x0, y0, values = self._grid_values()
+        idx = np.rint((pts - (x0, y0)) / GRID_STEP).astype(np.intp)
+        nx, ny = values.shape
+        if idx.min() >= 0 and idx[:, 0].max() < nx and idx[:, 1].max() < ny:
+            return values.ravel()[idx[:, 0] * ny + idx[:, 1]] - GRID_STEP * 0.7072
+        on = (idx[:, 0] >= 0) & (idx[:, 0] < nx) & (idx[:, 1] >= 0) & (idx[:, 1] < ny)
+        out = np.empty(len(pts))
+        out[on] = values[idx[on, 0], idx[on, 1]] - GRID_STEP * 0.7072
+        out[~on] = self.distance(pts[~on])
+        return out
+
+    def clearance_bound_at(self, x: float, y: float) -> float:
+        """:meth:`clearance_bound` of the one point (x, y), without array overhead."""
+        x0, y0, values = self._grid_values()
+        i, j = round((x - x0) / GRID_STEP), round((y - y0) / GRID_STEP)
+        if 0 <= i < values.shape[0] and 0 <= j < values.shape[1]:
+            return float(values[i, j]) - GRID_STEP * 0.7072
+        return float(self.distance([[x, y]])[0])
+
+    def _grid_values(self):
         grid = getattr(self, "_grid", None)
         if grid is None:
             grid = self._grid = self._clearance_grid()
-        x0, y0, values = grid
-        i = np.rint((pts[:, 0] - x0) / GRID_STEP).astype(np.intp)
-        j = np.rint((pts[:, 1] - y0) / GRID_STEP).astype(np.intp)
-        on = (i >= 0) & (i < values.shape[0]) & (j >= 0) & (j < values.shape[1])
-        if on.all():
-            return values[i, j] - GRID_STEP * 0.7072
-        out = np.empty(len(pts))
-        out[on] = values[i[on], j[on]] - GRID_STEP * 0.7072
-        out[~on] = self.distance(pts[~on])
-        return out
+        return grid
 
     def _clearance_grid(self):
         """Distance to the nearest piece at every grid node, capped at ``GRID_CAP`` metres.

@@ -79,7 +79,8 @@ class WhiskEyeSim:
         self.client = _pb.connect()
         try:
             self.world, self.floor = arena.build(self.client)
-            self.robot = Robot(self.client, self.world, RobotGeometry(), clearance=clearance)
+            self.robot = Robot(self.client, self.world, RobotGeometry(), clearance=clearance,
+                               arena=arena)
             self.whiskers = WhiskerArray(self.client, self.whisker_cfg, arena=arena)
             self.eyes = Eyes(self.client, self.camera_cfg)
             self.infrared = InfraredRing(self.client, self.robot.geom.base_radius,

@@ -86,13 +86,27 @@ class Robot:
     geometry : RobotGeometry, optional
     clearance : float
         Minimum distance (m) kept between the robot and the world.
+    arena : simulation.arenas.Arena, optional
+        The arena ``world`` was built from. With it, a configuration whose base and head are
+        provably far from every piece (:meth:`~simulation.arenas.Arena.clearance_bound`) is
+        accepted without asking pybullet, which gives the same answer.
     """
 
     def __init__(self, client: int, world: int, geometry: RobotGeometry | None = None, *,
-                 clearance: float = 0.01, lift: float = 0.6):
+                 clearance: float = 0.01, lift: float = 0.6, arena=None):
         self.client, self.world = client, world
         self.geom = geometry or RobotGeometry()
         self.clearance = float(clearance)
+        self.arena = arena
+        g = self.geom
+        x0, x1, w, h = g.skull
+        sx0, sx1, sw, sh, sz = g.snout
+        corners = [(x, y, z) for x in (x0, x1) for y in (-w / 2, w / 2) for z in (-h / 2, h / 2)]
+        corners += [(x, y, z) for x in (sx0, sx1) for y in (-sw / 2, sw / 2)
+                    for z in (sz - sh / 2, sz + sh / 2)]
+        # head and base are certainly clear when their centres are this far from every piece
+        self._free_head = float(np.max(np.linalg.norm(corners, axis=1))) + self.clearance + 0.01
+        self._free_base = g.base_radius + self.clearance + 0.01
         self.x = self.y = self.theta = 0.0
         self.lift = self.pitch = float(lift)
         self.yaw = 0.0
@@ -169,6 +183,10 @@ class Robot:
         """True if the configuration comes closer than ``clearance`` to the world."""
         p, c = pybullet(), self.client
         self._place(x, y, theta, yaw)
+        if self.arena is not None and self.arena.clearance_bound_at(x, y) > self._free_base:
+            pos = self.head_transform(x, y, theta, yaw)[0]
+            if self.arena.clearance_bound_at(pos[0], pos[1]) > self._free_head:
+                return False
         for body in (self.base_body, self.head_body):
             if p.getClosestPoints(body, self.world, self.clearance, physicsClientId=c):
                 return True

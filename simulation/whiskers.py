@@ -31,13 +31,13 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from simulation._kernels import bisect_contact
+from simulation._bisect import bisect_contact
 from simulation._pb import pybullet
 from simulation.robot import WORLD_MASK
 
 N_WHISKERS, N_COLUMNS, N_ROWS = 24, 4, 6
 #: metres added to the reach before rays are skipped (covers Bullet's collision margins)
-RAY_MARGIN = 0.03
+RAY_MARGIN = 0.01
 
 
 @dataclass(frozen=True)
@@ -230,7 +230,7 @@ class WhiskerArray:
         """
         if self.arena is None or head_pos[2] <= self._reach:
             return False
-        return bool(self.arena.clearance_bound(head_pos)[0] > self._reach)
+        return self.arena.clearance_bound_at(head_pos[0], head_pos[1]) > self._reach
 
     # -- the tick -----------------------------------------------------------------------------
     def step(self, t: float, head_pos, head_rot) -> None:

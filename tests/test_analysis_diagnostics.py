@@ -116,3 +116,22 @@ def test_bad_input_refused():
         data_diagnostics({"a": {"poses": poses}})
     with pytest.raises(ValueError, match="NaN|finite"):
         set_diagnostics({"tactile": np.full((10, 4), np.nan)}, poses)
+
+
+def test_metrics_per_modality_and_constant_rows():
+    poses = _poses(12)
+    feats = {"tactile": _place_code(poses), "range": np.full((12, 9), 0.3)}
+    feats["range"][6:] = 0.1 + 0.01 * np.arange(6)[:, None]
+    summary, rho = set_diagnostics(feats, poses, metrics={"range": "euclidean"})
+    assert summary["n"] == 12 and summary["n_constant"] == 0  # constant rows kept for euclidean
+    assert set(rho) == {"tactile", "range", "random"}
+    lines = format_diagnostics({"s": summary})
+    assert "range > random (p)" in lines[0] and "touch > random (p)" in lines[0]
+    assert len(lines[1]) == len(lines[0])
+    # with the default correlation metric the constant rows leave the RSA
+    summary, _ = set_diagnostics(feats, poses)
+    assert summary["n_constant"] == 6
+    with pytest.raises(ValueError, match=r"metrics\['range'\] must be one of"):
+        set_diagnostics(feats, poses, metrics={"range": "manhattan"})
+    with pytest.raises(ValueError, match="metrics names 'sonar'"):
+        set_diagnostics(feats, poses, metrics={"sonar": "euclidean"})

@@ -103,3 +103,35 @@ def test_load_suite_orders_sets(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(FileNotFoundError, match="holds no dataset"):
         load_suite(tmp_path / "empty")
+
+
+def test_range_round_trips_and_older_files_load(tmp_path):
+    rng = np.random.default_rng(3)
+    ranges = rng.uniform(0.04, 0.30, (5, 9))
+    with_range = make(5, range=ranges)
+    assert with_range.range.dtype == np.float32 and with_range.range.shape == (5, 9)
+    back = Dataset.load(with_range.save(tmp_path / "r.npz"))
+    assert back == with_range and back.range.tobytes() == with_range.range.tobytes()
+    without = Dataset.load(make(5).save(tmp_path / "n.npz"))
+    assert without.range is None and "range" not in without.arrays()
+    # a file of format version 1 (written before the range sense existed) loads unchanged
+    old = make(4)
+    save_npz(tmp_path / "v1.npz", old.arrays(),
+             {"format": "multipred.Dataset", "format_version": 1, "meta": old.meta,
+              "n_samples": 4})
+    assert Dataset.load(tmp_path / "v1.npz") == old
+    # fields missing anywhere are dropped on concatenation; kept where all sets have them
+    assert concatenate([with_range, make(2)]).range is None
+    assert concatenate([with_range, with_range]).range.shape == (10, 9)
+    assert "range" in repr(with_range)
+
+
+def test_bad_range_refused():
+    with pytest.raises(ValueError, match=r"range must have shape \(n, 9\), got \(6, 8\)"):
+        make(range=np.ones((6, 8)))
+    with pytest.raises(ValueError, match="range must hold distances >= 0 m"):
+        make(range=np.full((6, 9), -0.1))
+    with pytest.raises(ValueError, match="range contains NaN"):
+        make(range=np.full((6, 9), np.nan))
+    with pytest.raises(ValueError, match="range has 5 samples but visual has 6"):
+        make(range=np.ones((5, 9)))

@@ -66,3 +66,16 @@ def test_refusals(tmp_path):
     with pytest.raises(ValueError, match="must be a Dataset"):
         write_matlab({"visual": 1}, tmp_path / "x")
     assert isinstance(make(1), Dataset)
+
+
+def test_range_written_as_its_own_file(tmp_path):
+    ranges = np.random.default_rng(2).uniform(0.04, 0.30, (7, 9))
+    ds = make(7, range=ranges)
+    write_matlab(ds, tmp_path / "set")
+    stored = scipy.io.loadmat(tmp_path / "set" / "range.mat")["range"]
+    assert stored.shape == (7, 9) and stored.dtype == np.float32
+    back = read_matlab(tmp_path / "set")
+    assert back.range.tobytes() == ds.range.tobytes() and back == ds
+    write_matlab(make(3), tmp_path / "plain")
+    assert not (tmp_path / "plain" / "range.mat").exists()
+    assert read_matlab(tmp_path / "plain").range is None

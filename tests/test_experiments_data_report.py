@@ -39,3 +39,31 @@ def test_suite_diagnostics_are_json_and_render():
     assert any(line.startswith("| test1 | 6 | ") for line in md)
     assert any(line.startswith("| test2 | 5 | n/a | n/a |") for line in md)
     assert diagnostics_markdown({}) == []
+
+
+def test_range_is_reported_when_every_set_has_it():
+    rng = np.random.default_rng(7)
+    sets = {}
+    for name, n, seed in (("train", 12, 0), ("test1", 10, 1)):
+        ds = _dataset(n, seed)
+        # ranges that code place: the distance to a wall at x = 1.2, on every sensor
+        r = np.clip(1.2 - ds.poses[:, :1] + 0.01 * rng.random((n, 9)), 0.04, 0.3)
+        r[:3] = 0.3  # all-clear readings: constant rows, fine for the Euclidean RDM
+        sets[name] = Dataset(ds.visual, ds.tactile, ds.poses, contacts=ds.contacts, range=r)
+    diag = suite_diagnostics(sets)
+    d = diag["test1"]
+    assert set(d["rsa"]) == {"tactile", "visual", "range", "random"}
+    assert "range" in d["above_random"] and d["n"] == 10  # no sample dropped for range
+    # the range RSA is the Euclidean RDM of the raw metres against the pose RDM
+    from multipred.analysis.rdm import pose_rdm, representation_rdm
+    from multipred.analysis.rsa import rsa
+
+    expect = rsa(representation_rdm(sets["test1"].range, metric="euclidean"),
+                 pose_rdm(sets["test1"].poses), alpha=0.001, n_boot=0).mean_rho
+    assert d["rsa"]["range"]["mean_rho"] == float(expect)
+    md = diagnostics_markdown(diag)
+    assert "range alone" in md[2] and md[2].endswith("range > random (p) |")
+    assert md[3].count("---|") == len(md[2].split("|")) - 2
+    # one set without range: range is left out everywhere (no mixed tables)
+    sets["test2"] = _dataset(6, 2)
+    assert "range" not in suite_diagnostics(sets)["test1"]["rsa"]

@@ -90,3 +90,19 @@ def test_bad_arguments_refused():
             sim.record(3, start_pose=(1.8, 0.0, 0.0), region=(1, 0, 0, 1))
     with pytest.raises(ValueError, match="closed"):
         sim.record(1)
+
+
+def test_range_is_recorded_and_follows_the_geometry(long_run):
+    arena, ds, radius = long_run
+    r = ds.range
+    assert r.shape == (len(ds), 9) and r.dtype == np.float32
+    assert np.all((r >= 0.04) & (r <= 0.30))
+    clear = arena.distance(ds.base_poses[:, :2]) - radius  # rim to the nearest piece (2-D)
+    far = clear > 0.36
+    assert far.any() and np.all(r[far] == np.float32(0.30))  # nothing in reach: saturated
+    near = r.min(axis=1)
+    seen = (near > 0.05) & (near < 0.15)
+    assert seen.sum() > 5
+    # a sensor cannot see a surface nearer than the nearest one (up to noise and unit spread)
+    assert np.all(clear[seen] <= near[seen] + 0.04)
+    assert ds.meta["settings"]["infrared"]["n_sensors"] == 9

@@ -100,3 +100,61 @@ def test_free_whisker_full_protraction_and_zero_deflection():
     assert abs(xy.mean()) < 0.01 and xy.std() == pytest.approx(cfg.noise_xy, rel=0.1)
     assert readings[:, :24].mean() == pytest.approx(sim.whiskers.theta.mean(), abs=0.01)
     sim.close()
+
+
+def test_arena_clearance_bound_never_exceeds_the_distance():
+    from simulation.arenas import physical_arena, sim_arena
+
+    rng = np.random.default_rng(0)
+    for arena in (sim_arena(), physical_arena("test3")):
+        xmin, xmax, ymin, ymax = arena.bounds
+        pts = np.column_stack([rng.uniform(xmin - 1, xmax + 1, 20000),
+                               rng.uniform(ymin - 1, ymax + 1, 20000)])
+        lower, exact = arena.clearance_bound(pts), arena.distance(pts)
+        assert np.all(lower <= exact)
+        near = exact < 0.4  # below the grid's cap the bound is tight to half a cell diagonal
+        assert np.all(exact[near] - lower[near] <= 0.02 * 1.42 + 1e-9)
+
+
+def test_bisection_loop_matches_its_numpy_twin():
+    from simulation._bisect import bisect_contact, bisect_contact_numpy
+
+    rng = np.random.default_rng(4)
+    m = 50
+    lo = rng.uniform(-1.0, 0.0, m)
+    hi = lo + rng.uniform(0.0, 1.0, m)
+    args = (lo, hi, rng.uniform(0.05, 0.16, m), rng.uniform(-1, 0, m), rng.uniform(-1, 0, m),
+            rng.uniform(0.0, 0.1, m), float(np.radians(45)), 0.005, 18)
+    np.testing.assert_array_equal(bisect_contact(*args), bisect_contact_numpy(*args))
+
+
+def test_leaving_clear_rays_out_changes_no_byte(monkeypatch):
+    """The culled cast (rays the arena proves clear are not cast) against the full cast."""
+    import simulation.whiskers as wmod
+    from simulation import sim_arena
+
+    real = wmod.pybullet()
+    counted = []
+
+    class Counting:
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+        def rayTestBatch(self, starts, *args, **kw):
+            counted.append(len(starts))
+            return real.rayTestBatch(starts, *args, **kw)
+
+    monkeypatch.setattr(wmod, "pybullet", lambda: Counting())
+    runs, rays = [], []
+    for culled in (True, False):
+        counted.clear()
+        with WhiskEyeSim(sim_arena(), seed=2) as sim:
+            if not culled:
+                sim.whiskers.arena = None
+            runs.append(sim.record(12, start_pose=(-2.2, -2.4, 0.4)))
+        rays.append(sum(counted))
+    culled, full = runs
+    for key, arr in full.arrays().items():
+        assert arr.tobytes() == getattr(culled, key).tobytes(), key
+    assert culled.contacts.any()  # the run touched things, so rays were cast and hit
+    assert rays[0] < 0.8 * rays[1]  # and many were left out

@@ -1,14 +1,17 @@
-"""Numba kernels of the whisker model, each with the plain-NumPy twin the tests compare it with."""
+"""The whiskers' contact bisection: a scalar loop per whisker, and its NumPy twin.
+
+The scalar loop (Python floats and :mod:`math`) does the same floating-point operations in the
+same order as the twin, so both give the same bits; it is faster for the few whiskers that
+stop in one tick because it avoids NumPy's per-call overhead in the 18 sequential halvings.
+"""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from numba import njit
 
 
-@njit(cache=True)
 def bisect_contact(lo_theta, hi_theta, length, fn, ln, h_b, splay, target, n_iter):
     """Angles in ``[lo, hi]`` where a shaft's tip lies ``target`` beyond its hit plane.
 
@@ -17,22 +20,27 @@ def bisect_contact(lo_theta, hi_theta, length, fn, ln, h_b, splay, target, n_ite
     and lateral in-plane axes; ``h_b``: the base's height above the plane). ``n_iter`` halvings
     of the interval; a whisker already at least ``target`` deep at ``lo`` keeps ``lo``.
     """
-    out = np.empty(lo_theta.shape[0])
-    for w in range(lo_theta.shape[0]):
-        lo, hi = lo_theta[w], hi_theta[w]
+    out = []
+    cos, sin = math.cos, math.sin
+    for lo, hi, neg_len, f, g, h in zip(np.asarray(lo_theta, dtype=np.float64).tolist(),
+                                        np.asarray(hi_theta, dtype=np.float64).tolist(),
+                                        (-np.asarray(length, dtype=np.float64)).tolist(),
+                                        np.asarray(fn, dtype=np.float64).tolist(),
+                                        np.asarray(ln, dtype=np.float64).tolist(),
+                                        np.asarray(h_b, dtype=np.float64).tolist()):
         phi = splay - lo
-        if -length[w] * (math.cos(phi) * fn[w] + math.sin(phi) * ln[w]) - h_b[w] >= target:
-            out[w] = lo
+        if neg_len * (cos(phi) * f + sin(phi) * g) - h >= target:
+            out.append(lo)
             continue
         for _ in range(n_iter):
             mid = 0.5 * (lo + hi)
             phi = splay - mid
-            if -length[w] * (math.cos(phi) * fn[w] + math.sin(phi) * ln[w]) - h_b[w] >= target:
+            if neg_len * (cos(phi) * f + sin(phi) * g) - h >= target:
                 hi = mid
             else:
                 lo = mid
-        out[w] = lo
-    return out
+        out.append(lo)
+    return np.array(out, dtype=np.float64)
 
 
 def bisect_contact_numpy(lo_theta, hi_theta, length, fn, ln, h_b, splay, target, n_iter):
