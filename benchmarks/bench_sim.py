@@ -2,7 +2,8 @@
 
 Runs every batch of the suite (``--quick``: at scale 0.05) and splits the wall time into
 physics (kinematic collision-checked motion), rays (whisker ray casts, contact and deflection),
-rendering (two eyes per sample) and behaviour (attention, control, odometry). The remainder
+rendering (two eyes per sample), range (the infrared ring, once per sample) and behaviour
+(attention, control, odometry). The remainder
 (building arenas, bookkeeping) is shown as "other". Ratios are measured side by side in this run.
 
     python benchmarks/bench_sim.py [--quick] [--suite sim|physical]
@@ -32,7 +33,7 @@ def main(argv=None) -> int:
     scale = args.scale if args.scale is not None else (0.05 if args.quick else 1.0)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    parts = {"physics": 0.0, "rays": 0.0, "rendering": 0.0, "behaviour": 0.0}
+    parts = {"physics": 0.0, "rays": 0.0, "rendering": 0.0, "range": 0.0, "behaviour": 0.0}
     n_total, t0 = 0, time.perf_counter()
     per_set = []
     for i, spec in enumerate(SUITES[args.suite]):
@@ -44,7 +45,7 @@ def main(argv=None) -> int:
                 n = scaled(batch.n, scale)
                 sim.record(n, batch.start, region=batch.region)
                 for k in parts:
-                    parts[k] += sim.timings[k]
+                    parts[k] += sim.timings.get(k, 0.0)
             n_set += n
         per_set.append((spec.name, n_set, time.perf_counter() - ts))
         n_total += n_set
