@@ -27,6 +27,7 @@ direction and ``e_y`` the sweep plane's normal (pointing up). Readings get Gauss
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -128,6 +129,12 @@ def drive_angle(cfg: WhiskerConfig, t):
     """Commanded protraction at time ``t`` (s): ``A cos(2 pi f t + pi) + bias``, joint-limited."""
     raw = cfg.amplitude * np.cos(2 * np.pi * cfg.frequency * np.asarray(t) + np.pi) + cfg.bias
     return np.clip(raw, -cfg.joint_limit, cfg.joint_limit)
+
+
+def _drive_at(cfg: WhiskerConfig, t: float) -> float:
+    """:func:`drive_angle` of one time with Python floats (the same operations, same bits)."""
+    raw = cfg.amplitude * math.cos(2 * np.pi * cfg.frequency * float(t) + np.pi) + cfg.bias
+    return min(max(raw, -cfg.joint_limit), cfg.joint_limit)
 
 
 def deflection(depth, s, n_x, n_y, gain: float = 10.0):
@@ -236,7 +243,7 @@ class WhiskerArray:
     def step(self, t: float, head_pos, head_rot) -> None:
         """Advance the whiskers to time ``t`` with the head at ``head_pos`` / ``head_rot``."""
         cfg, lay = self.cfg, self.layout
-        drive = np.full(N_WHISKERS, float(drive_angle(cfg, t)))
+        drive = np.full(N_WHISKERS, _drive_at(cfg, t))
         prev = self.theta
         protract = drive > prev
         cand = drive.copy()
