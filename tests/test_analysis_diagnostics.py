@@ -121,7 +121,7 @@ def test_bad_input_refused():
 def test_metrics_per_modality_and_constant_rows():
     poses = _poses(12)
     feats = {"tactile": _place_code(poses), "range": np.full((12, 9), 0.3)}
-    feats["range"][6:] = 0.1 + 0.01 * np.arange(6)[:, None]
+    feats["range"][6:] = np.random.default_rng(2).uniform(0.04, 0.3, (6, 9))
     summary, rho = set_diagnostics(feats, poses, metrics={"range": "euclidean"})
     assert summary["n"] == 12 and summary["n_constant"] == 0  # constant rows kept for euclidean
     assert set(rho) == {"tactile", "range", "random"}

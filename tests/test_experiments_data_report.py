@@ -46,8 +46,8 @@ def test_range_is_reported_when_every_set_has_it():
     sets = {}
     for name, n, seed in (("train", 12, 0), ("test1", 10, 1)):
         ds = _dataset(n, seed)
-        # ranges that code place: the distance to a wall at x = 1.2, on every sensor
-        r = np.clip(1.2 - ds.poses[:, :1] + 0.01 * rng.random((n, 9)), 0.04, 0.3)
+        # ranges that code place: the distance to a wall at x = 1.25, on every sensor
+        r = np.clip(0.04 + 0.25 * (1.0 - ds.poses[:, :1]) + 0.01 * rng.random((n, 9)), 0.04, 0.3)
         r[:3] = 0.3  # all-clear readings: constant rows, fine for the Euclidean RDM
         sets[name] = Dataset(ds.visual, ds.tactile, ds.poses, contacts=ds.contacts, range=r)
     diag = suite_diagnostics(sets)
@@ -64,6 +64,13 @@ def test_range_is_reported_when_every_set_has_it():
     md = diagnostics_markdown(diag)
     assert "range alone" in md[2] and md[2].endswith("range > random (p) |")
     assert md[3].count("---|") == len(md[2].split("|")) - 2
+    # a set whose ranges never change (nothing in reach) has no range RSA: n/a in its row
+    quiet = _dataset(6, 4)
+    sets["test2"] = Dataset(quiet.visual, quiet.tactile, quiet.poses, range=np.full((6, 9), 0.3))
+    diag = suite_diagnostics(sets)
+    assert "range" not in diag["test2"]["rsa"] and "range" in diag["test1"]["rsa"]
+    row = next(line for line in diagnostics_markdown(diag) if line.startswith("| test2 |"))
+    assert row.count("n/a") == 3 and row.endswith("| - |")  # contact, whiskers, range
     # one set without range: range is left out everywhere (no mixed tables)
     sets["test2"] = _dataset(6, 2)
     assert "range" not in suite_diagnostics(sets)["test1"]["rsa"]

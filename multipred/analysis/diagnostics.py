@@ -198,7 +198,8 @@ def data_diagnostics(sets: Mapping, *, alpha: float = 0.001, random_dim: int = 1
 
 def format_diagnostics(diag: Mapping, alpha: float = 0.001) -> list[str]:
     """Plain-text table lines of :func:`data_diagnostics` output (for consoles and reports)."""
-    names = [m for m in next(iter(diag.values()))["rsa"]] if diag else []
+    names = list(dict.fromkeys(m for d in diag.values() for m in d["rsa"] if m != RANDOM))
+    names += [RANDOM] if diag else []
     tests = [m for m in ("tactile", "range") if m in names]
     head = f"{'set':<8}{'n':>6}{'contact':>9}{'whiskers':>9}" + "".join(
         f"{m + ' rho/sig':>20}" for m in names) + "".join(
@@ -210,8 +211,9 @@ def format_diagnostics(diag: Mapping, alpha: float = 0.001) -> list[str]:
         row += f"{share:>9.0%}" if share is not None else f"{'n/a':>9}"
         row += f"{wpc:>9.1f}" if wpc is not None else f"{'n/a':>9}"
         for m in names:
-            r = d["rsa"][m]
-            row += f"{r['mean_rho']:>12.3f} /{100 * r['fraction_significant']:>5.1f}%"
+            r = d["rsa"].get(m)
+            row += (f"{r['mean_rho']:>12.3f} /{100 * r['fraction_significant']:>5.1f}%" if r
+                    else f"{'n/a':>20}")
         for m in tests:
             p = d["above_random"].get(m)
             width = len(f"  {_SENSE[m]} > random (p)")

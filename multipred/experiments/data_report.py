@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
+import numpy as np
+
 from multipred.analysis.diagnostics import RANDOM, data_diagnostics
 
 LABEL = {"tactile": "touch alone", "visual": "vision alone", "range": "range alone",
@@ -49,7 +51,9 @@ def suite_diagnostics(sets: Mapping, preprocessor=None, *, alpha: float = 0.001,
         x = preprocessor.transform(ds)
         features = {m: x[m] for m in ("tactile", "visual") if m in x}
         metrics = {}
-        if with_range:  # raw metres: the same scale on every sensor, no preprocessing
+        # raw metres: the same scale on every sensor, no preprocessing; a set whose ranges
+        # take fewer than 3 distinct values (e.g. nothing ever in reach) has no range RSA
+        if with_range and len(np.unique(ds.range, axis=0)) >= 3:
             features["range"], metrics["range"] = ds.range, "euclidean"
         arrays[name] = {"features": features, "poses": ds.poses, "contacts": ds.contacts,
                         "metrics": metrics}
@@ -72,7 +76,8 @@ def diagnostics_markdown(diag: Mapping, alpha: float = 0.001) -> list[str]:
     """Markdown lines (a paragraph and a table) of :func:`suite_diagnostics` output."""
     if not diag:
         return []
-    mods = list(next(iter(diag.values()))["rsa"])
+    mods = list(dict.fromkeys(m for d in diag.values() for m in d["rsa"] if m != RANDOM))
+    mods.append(RANDOM)
     lines = [("Per set, before any model: the share of samples with any whisker touching, the "
               "mean number of whiskers touching over those samples, and the rowwise RSA (mean "
               f"rho / share significant at p < {alpha}) of each sense's raw features (1 - Pearson "
@@ -88,7 +93,7 @@ def diagnostics_markdown(diag: Mapping, alpha: float = 0.001) -> list[str]:
              "|---|---|---|---|" + "---|" * len(mods) + "---|" * (2 if "range" in mods else 1)]
     for name, d in diag.items():
         cells = [f"{d['rsa'][m]['mean_rho']:.3f} / {_pct(d['rsa'][m]['fraction_significant'])}"
-                 for m in mods]
+                 if m in d["rsa"] else "n/a" for m in mods]
         p = d["above_random"].get("tactile")
         wpc = d.get("whiskers_per_contact")
         n = f"{d['n']}" + (f" (+{d['n_constant']} constant)" if d.get("n_constant") else "")
