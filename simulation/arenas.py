@@ -27,6 +27,8 @@ COLOURS = {
 WALL_THICKNESS = 0.05
 WALL_HEIGHT = 0.6
 OBJECT_HEIGHT = 0.6
+GRID_STEP = 0.02  # node spacing (m) of the grid behind Arena.clearance_bound
+GRID_CAP = 0.5    # the grid's values stop growing at this distance (m)
 
 
 @dataclass(frozen=True)
@@ -139,6 +141,62 @@ class Arena:
             d = np.hypot(pts[:, None, 0] - cc[None, :, 0], pts[:, None, 1] - cc[None, :, 1]) - cr
             best = np.minimum(best, d.min(axis=1))
         return best
+
+    def clearance_bound(self, points) -> np.ndarray:
+        """A lower bound on :meth:`distance` at each point, fast for a few points.
+
+        The distance is read at the nearest node of a grid (``GRID_STEP`` metres, computed
+        once per arena, capped at ``GRID_CAP``) and lowered by half the cell diagonal: the
+        distance to a set of shapes changes by at most the distance moved, so the result never
+        exceeds the true distance. Points off the grid get the exact :meth:`distance`.
+        """
+        pts = np.atleast_2d(np.asarray(points, dtype=np.float64))[:, :2]
+        x0, y0, values = self._grid_values()
+        idx = np.rint((pts - (x0, y0)) / GRID_STEP).astype(np.intp)
+        nx, ny = values.shape
+        if idx.min() >= 0 and idx[:, 0].max() < nx and idx[:, 1].max() < ny:
+            return values.ravel()[idx[:, 0] * ny + idx[:, 1]] - GRID_STEP * 0.7072
+        on = (idx[:, 0] >= 0) & (idx[:, 0] < nx) & (idx[:, 1] >= 0) & (idx[:, 1] < ny)
+        out = np.empty(len(pts))
+        out[on] = values[idx[on, 0], idx[on, 1]] - GRID_STEP * 0.7072
+        out[~on] = self.distance(pts[~on])
+        return out
+
+    def clearance_bound_at(self, x: float, y: float) -> float:
+        """:meth:`clearance_bound` of the one point (x, y), without array overhead."""
+        x0, y0, values = self._grid_values()
+        fi, fj = (x - x0) / GRID_STEP + 0.5, (y - y0) / GRID_STEP + 0.5
+        if 0.0 <= fi < values.shape[0] and 0.0 <= fj < values.shape[1]:  # int(): nearest node
+            return float(values[int(fi), int(fj)]) - GRID_STEP * 0.7072
+        return float(self.distance([[x, y]])[0])
+
+    def _grid_values(self):
+        grid = getattr(self, "_grid", None)
+        if grid is None:
+            grid = self._grid = self._clearance_grid()
+        return grid
+
+    def _clearance_grid(self):
+        """Distance to the nearest piece at every grid node, capped at ``GRID_CAP`` metres.
+
+        Each piece updates only the nodes within ``GRID_CAP`` of its bounding circle; the
+        others keep the cap, which is no more than their true distance.
+        """
+        xmin, xmax, ymin, ymax = self.bounds
+        xs = np.arange(xmin - 0.5, xmax + 0.5 + GRID_STEP, GRID_STEP)
+        ys = np.arange(ymin - 0.5, ymax + 0.5 + GRID_STEP, GRID_STEP)
+        values = np.full((len(xs), len(ys)), GRID_CAP)
+        for piece in self.pieces:
+            r = (np.hypot(*piece.size) / 2 if piece.kind == "box" else piece.radius) + GRID_CAP
+            i0, i1 = np.searchsorted(xs, [piece.x - r, piece.x + r])
+            j0, j1 = np.searchsorted(ys, [piece.y - r, piece.y + r])
+            if i0 >= i1 or j0 >= j1:
+                continue
+            gx, gy = np.meshgrid(xs[i0:i1], ys[j0:j1], indexing="ij")
+            d = Arena("piece", "-", self.boundary, [piece]).distance(
+                np.column_stack([gx.ravel(), gy.ravel()])).reshape(gx.shape)
+            np.minimum(values[i0:i1, j0:j1], d, out=values[i0:i1, j0:j1])
+        return float(xs[0]), float(ys[0]), values
 
     def inside(self, points) -> np.ndarray:
         """True for points inside the boundary."""

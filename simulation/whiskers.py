@@ -11,7 +11,9 @@ up-outward, by ``row_tilt``); its angle off the forward axis is ``splay - theta`
 
 Drive: ``theta_drive = A cos(2 pi f t + pi) + bias`` (peak protraction at t = (k + 1/2) / f),
 limited to the joint range. Every tick, the shafts (straight, ``n_segments`` ray segments each,
-all whiskers in ONE ``rayTestBatch``) are cast against the world at their proposed angles.
+all whiskers in ONE ``rayTestBatch``) are cast against the world at their proposed angles;
+segments that the arena's 2-D geometry proves clear of everything are left out of the batch
+(and the whole cast when the head is out of reach), which changes no result.
 Contact: the penetration depth is how far the tip of the straight shaft lies beyond the touched
 surface's tangent plane; a protracting whisker is stopped where the depth reaches
 ``contact_depth`` (found by bisection on the plane of the hit, between the previous and the
@@ -25,14 +27,18 @@ direction and ``e_y`` the sweep plane's normal (pointing up). Readings get Gauss
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from simulation._bisect import bisect_contact
 from simulation._pb import pybullet
 from simulation.robot import WORLD_MASK
 
 N_WHISKERS, N_COLUMNS, N_ROWS = 24, 4, 6
+#: metres added to the reach before rays are skipped (covers Bullet's collision margins)
+RAY_MARGIN = 0.01
 
 
 @dataclass(frozen=True)
@@ -125,6 +131,12 @@ def drive_angle(cfg: WhiskerConfig, t):
     return np.clip(raw, -cfg.joint_limit, cfg.joint_limit)
 
 
+def _drive_at(cfg: WhiskerConfig, t: float) -> float:
+    """:func:`drive_angle` of one time with Python floats (the same operations, same bits)."""
+    raw = cfg.amplitude * math.cos(2 * np.pi * cfg.frequency * float(t) + np.pi) + cfg.bias
+    return min(max(raw, -cfg.joint_limit), cfg.joint_limit)
+
+
 def deflection(depth, s, n_x, n_y, gain: float = 10.0):
     """The model's deflection signal: ``gain * depth / (s + 0.1) * (n_x, n_y)``."""
     k = gain * np.maximum(depth, 0.0) / (np.asarray(s) + 0.1)
@@ -141,10 +153,18 @@ class WhiskerArray:
     config : WhiskerConfig, optional
     """
 
-    def __init__(self, client: int, config: WhiskerConfig | None = None):
+    def __init__(self, client: int, config: WhiskerConfig | None = None, *, arena=None):
         self.client = client
         self.cfg = config or WhiskerConfig()
         self.layout = whisker_layout(self.cfg)
+        self.arena = arena
+        lay = self.layout
+        # no shaft point lies farther than this from the head frame's origin (plus the margin)
+        self._reach = float(np.max(np.linalg.norm(lay["base"], axis=1) + lay["length"])) \
+            + RAY_MARGIN
+        # per ray of the batch (whisker-major): half the segment's length plus the margin
+        self._half_segment = np.repeat(lay["length"] / (2 * self.cfg.n_segments),
+                                       self.cfg.n_segments) + RAY_MARGIN
         self.theta = np.full(N_WHISKERS, float(drive_angle(self.cfg, 0.0)))
         self.depth = np.zeros(N_WHISKERS)
         self.defl = np.zeros((N_WHISKERS, 2))
@@ -152,7 +172,6 @@ class WhiskerArray:
         self.contact_point = np.zeros((N_WHISKERS, 3))
         k = self.cfg.n_segments
         self._seg = np.arange(k + 1) / k  # fractions of the shaft at the segment ends
-        lay = self.layout
         self._stack = np.concatenate([lay["base"], lay["forward"], lay["lateral"], lay["normal"]])
 
     # -- geometry in the world ---------------------------------------------------------------
@@ -170,6 +189,10 @@ class WhiskerArray:
     def cast(self, base, d):
         """Cast every shaft (world bases and unit directions) in one ray batch; first hits.
 
+        With an ``arena``, a segment that provably touches nothing (its midpoint farther from
+        every piece and from the floor than half its length plus ``RAY_MARGIN``) is left out
+        of the batch: each ray's result is independent of the others, so this changes nothing.
+
         Returns ``(hit, s, point, normal)``: bool (24,), distance along the shaft (24,),
         hit points (24, 3) and surface normals (24, 3).
         """
@@ -178,35 +201,61 @@ class WhiskerArray:
         ends = base[:, None, :] + (length[:, None, None] * self._seg[None, :, None]) * d[:, None]
         k = self.cfg.n_segments
         starts, stops = ends[:, :-1].reshape(-1, 3), ends[:, 1:].reshape(-1, 3)
-        results = p.rayTestBatch(starts, stops, collisionFilterMask=WORLD_MASK, numThreads=1,
-                                 physicsClientId=self.client)
         hit = np.zeros(N_WHISKERS, dtype=bool)
         s = np.full(N_WHISKERS, np.inf)
         point = np.zeros((N_WHISKERS, 3))
         normal = np.zeros((N_WHISKERS, 3))
-        for i, res in enumerate(results):
-            if res[0] < 0:
-                continue
+        rays = None
+        if self.arena is not None:
+            mid = 0.5 * (starts + stops)
+            reach = self._half_segment
+            rays = np.flatnonzero((mid[:, 2] <= reach)
+                                  | (self.arena.clearance_bound(mid) <= reach))
+            if not rays.size:
+                return hit, s, point, normal
+            starts, stops = starts[rays], stops[rays]
+        results = p.rayTestBatch(starts, stops, collisionFilterMask=WORLD_MASK, numThreads=1,
+                                 physicsClientId=self.client)
+        for j in [j for j, res in enumerate(results) if res[0] >= 0]:
+            i = j if rays is None else int(rays[j])
             w, seg = divmod(i, k)
             if hit[w]:
                 continue
+            res = results[j]
             hit[w] = True
             s[w] = (seg + res[2]) * length[w] / k
             point[w] = res[3]
             normal[w] = res[4]
         return hit, s, point, normal
 
+    def out_of_reach(self, head_pos) -> bool:
+        """True when no shaft can touch anything: the world is provably out of reach.
+
+        Needs the ``arena`` (its pieces are the whole world besides the floor): the head is
+        farther than the longest reach (plus ``RAY_MARGIN``) from every piece and from the
+        floor. Casting the rays then finds nothing, so skipping them changes no result.
+        """
+        if self.arena is None or head_pos[2] <= self._reach:
+            return False
+        return self.arena.clearance_bound_at(head_pos[0], head_pos[1]) > self._reach
+
     # -- the tick -----------------------------------------------------------------------------
     def step(self, t: float, head_pos, head_rot) -> None:
         """Advance the whiskers to time ``t`` with the head at ``head_pos`` / ``head_rot``."""
         cfg, lay = self.cfg, self.layout
-        drive = np.full(N_WHISKERS, float(drive_angle(cfg, t)))
+        drive = np.full(N_WHISKERS, _drive_at(cfg, t))
         prev = self.theta
         protract = drive > prev
         cand = drive.copy()
         held = protract & self.contact
         if held.any():
             cand[held] = np.minimum(drive[held], prev[held] + cfg.probe_step)
+        if self.out_of_reach(head_pos):  # nothing touched: free whiskers follow the drive
+            self.theta, self.contact = cand, np.zeros(N_WHISKERS, dtype=bool)
+            self.depth = np.zeros(N_WHISKERS)
+            self.defl = np.zeros((N_WHISKERS, 2))
+            self.contact_point = np.zeros((N_WHISKERS, 3))
+            return
         base, fwd, lat, nrm = self._world(head_pos, head_rot)
         d, ex = self._direction(cand, fwd, lat)
         hit, s, point, normal = self.cast(base, d)
@@ -243,25 +292,11 @@ class WhiskerArray:
 
     def _bisect(self, idx, lo_theta, hi_theta, point, normal, base, fwd, lat, n_iter=18):
         """Angles in [lo, hi] where the tip depth beyond the hit plane equals contact_depth."""
-        lo, hi = lo_theta[idx].copy(), hi_theta[idx].copy()
         p, n = point[idx], normal[idx]
-        f, lt, b = fwd[idx], lat[idx], base[idx]
-        length = self.layout["length"][idx]
-        h_b = ((b - p) * n).sum(1)
-        fn, ln = (f * n).sum(1), (lt * n).sum(1)
-
-        def depth_at(theta):
-            phi = self.cfg.splay - theta
-            return -length * (np.cos(phi) * fn + np.sin(phi) * ln) - h_b
-
-        target = self.cfg.contact_depth
-        already = depth_at(lo) >= target
-        for _ in range(n_iter):
-            mid = 0.5 * (lo + hi)
-            deeper = depth_at(mid) >= target
-            hi = np.where(deeper, mid, hi)
-            lo = np.where(deeper, lo, mid)
-        return np.where(already, lo_theta[idx], lo)
+        h_b = ((base[idx] - p) * n).sum(1)
+        fn, ln = (fwd[idx] * n).sum(1), (lat[idx] * n).sum(1)
+        return bisect_contact(lo_theta[idx], hi_theta[idx], self.layout["length"][idx], fn, ln,
+                              h_b, float(self.cfg.splay), float(self.cfg.contact_depth), n_iter)
 
     # -- readout ----------------------------------------------------------------------------------
     def reading(self, rng: np.random.Generator) -> np.ndarray:
