@@ -2,8 +2,8 @@
 
 Each incoming sample is compared with every stored view cell. If the smallest distance is below
 ``threshold`` a re-localisation event to that nearest cell is recorded and nothing is stored;
-otherwise the view is novel and becomes a new cell (its representation and pose). The first
-sample always becomes cell 0.
+otherwise the view is novel and becomes a new cell (its representation, pose and, for a SLAM
+back-end, the pose-cell position where it was made). The first sample always becomes cell 0.
 """
 
 from __future__ import annotations
@@ -39,6 +39,8 @@ class ViewCellEvent:
         Distance to the nearest stored cell (inf for the first sample).
     pose : ndarray, shape (3,)
         The sample's own pose.
+    cell_pose_cell : ndarray, shape (3,)
+        Pose-cell position stored with :attr:`cell` (NaN when none was given).
     """
 
     sample: int
@@ -48,6 +50,7 @@ class ViewCellEvent:
     matched_pose: np.ndarray
     distance: float
     pose: np.ndarray
+    cell_pose_cell: np.ndarray | None = None
 
 
 @dataclass
@@ -149,7 +152,7 @@ class ViewCellMemory:
     ----------
     threshold : float
         A sample whose distance to its nearest stored cell is strictly below this re-localises
-        to that cell; otherwise it becomes a new cell.
+        to that cell; otherwise it becomes a new cell (0: every sample is a new cell).
     metric : {"correlation", "cosine", "euclidean", "precomputed"}
         Distance between a sample and a cell. ``"correlation"`` is the paper's 1 - Pearson.
         With ``"precomputed"`` each observed item is the row of distances from the sample to
@@ -171,7 +174,7 @@ class ViewCellMemory:
 
     def __init__(self, threshold: float = 0.3, metric: str = "correlation", *,
                  pose_threshold: float = 0.2, rot_scale: float = 0.3, trans_scale: float = 1.0):
-        self.threshold = check_positive_float(threshold, "threshold")
+        self.threshold = check_positive_float(threshold, "threshold", allow_zero=True)
         if metric not in METRICS:
             raise ValueError(f"metric must be one of {METRICS}, got {metric!r}")
         self.metric = metric
@@ -187,6 +190,7 @@ class ViewCellMemory:
         self._n_cells = 0
         self._dim = None
         self._cell_poses: list[np.ndarray] = []
+        self._cell_pose_cells: list[np.ndarray] = []
         self._cell_samples: list[int] = []
         self._events: list[ViewCellEvent] = []
         return self
@@ -205,6 +209,11 @@ class ViewCellMemory:
     def cell_poses(self) -> np.ndarray:
         """``(n_cells, 3)`` pose stored with each cell."""
         return np.array(self._cell_poses, dtype=np.float64).reshape(-1, 3)
+
+    @property
+    def cell_pose_cells(self) -> np.ndarray:
+        """``(n_cells, 3)`` pose-cell position stored with each cell (NaN rows: none given)."""
+        return np.array(self._cell_pose_cells, dtype=np.float64).reshape(-1, 3)
 
     @property
     def cell_samples(self) -> np.ndarray:
@@ -265,7 +274,7 @@ class ViewCellMemory:
                              f"{self._dim}-d representations")
         return x, pose
 
-    def _observe(self, x: np.ndarray, pose: np.ndarray) -> ViewCellEvent:
+    def _observe(self, x: np.ndarray, pose: np.ndarray, pose_cell=None) -> ViewCellEvent:
         t = len(self._events)
         v = self._prepare(x, t)
         if self._n_cells:
@@ -275,18 +284,21 @@ class ViewCellMemory:
         else:
             j, dist = -1, float("inf")
         if j >= 0 and dist < self.threshold:
-            ev = ViewCellEvent(t, j, True, j, self._cell_poses[j].copy(), dist, pose.copy())
+            ev = ViewCellEvent(t, j, True, j, self._cell_poses[j].copy(), dist, pose.copy(),
+                               self._cell_pose_cells[j].copy())
         else:
             self._store(v)
             self._cell_poses.append(pose.copy())
+            pc = np.full(3, np.nan) if pose_cell is None else pose_cell.copy()
+            self._cell_pose_cells.append(pc)
             self._cell_samples.append(t)
             ev = ViewCellEvent(t, self._n_cells - 1, False, -1, np.full(3, np.nan), dist,
-                               pose.copy())
+                               pose.copy(), pc.copy())
         self._events.append(ev)
         return ev
 
     # -- public API ----------------------------------------------------------------------
-    def observe(self, x, pose) -> ViewCellEvent:
+    def observe(self, x, pose, pose_cell=None) -> ViewCellEvent:
         """Present one sample (streaming use).
 
         Parameters
@@ -297,13 +309,19 @@ class ViewCellMemory:
             distance to sample j).
         pose : array_like, shape (3,)
             The sample's pose ``(x, y, theta)``, stored if the sample becomes a cell.
+        pose_cell : array_like, shape (3,), optional
+            A SLAM back-end's pose-cell position at this sample (cells), stored if the sample
+            becomes a cell (:attr:`cell_pose_cells`).
 
         Returns
         -------
         ViewCellEvent
         """
         x, pose = self._check_item(x, pose)
-        return self._observe(x, pose)
+        if pose_cell is not None:
+            pose_cell = check_array(pose_cell, "pose_cell", ndim=1, dtype=np.float64,
+                                    n_features=3)
+        return self._observe(x, pose, pose_cell)
 
     def run(self, X, poses, *, reset: bool = True) -> ViewCellResult:
         """Present a whole sequence of samples in order.
