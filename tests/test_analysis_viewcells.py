@@ -105,7 +105,9 @@ def test_refusals():
     with pytest.raises(ValueError, match="NaN"):
         ViewCellMemory(0.1, "euclidean").run(np.full((3, 2), np.nan), poses[:3])
     with pytest.raises(ValueError, match="threshold"):
-        ViewCellMemory(0.0)
+        ViewCellMemory(-0.1)
+    with pytest.raises(ValueError, match="pose_cell"):
+        ViewCellMemory(0.1, "euclidean").observe([1.0, 2.0], [0.0, 0.0, 0.0], pose_cell=[1.0])
     with pytest.raises(ValueError, match="metric must be one of"):
         ViewCellMemory(0.1, "hamming")
     mem = ViewCellMemory(0.1)
@@ -125,3 +127,16 @@ def test_refusals():
     out = ViewCellMemory(0.1, "euclidean").run(X, poses)
     with pytest.raises(ValueError, match="set_starts"):
         out.cross_set_relocalisations([1, 3])
+
+
+def test_threshold_zero_makes_every_sample_a_cell_and_pose_cells_are_stored():
+    m = ViewCellMemory(0.0, "euclidean")
+    out = m.run(np.zeros((4, 2)), np.zeros((4, 3)))        # identical samples, never matched
+    assert out.n_cells == 4 and not out.is_relocalisation.any()
+    assert np.isnan(m.cell_pose_cells).all()
+    m = ViewCellMemory(0.5, "euclidean")
+    m.observe([0.0, 0.0], [0.0, 0.0, 0.0], pose_cell=[1.0, 2.0, 3.0])
+    ev = m.observe([0.1, 0.0], [1.0, 0.0, 0.0], pose_cell=[9.0, 9.0, 9.0])
+    assert ev.is_relocalisation
+    np.testing.assert_array_equal(ev.cell_pose_cell, [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(m.cell_pose_cells, [[1.0, 2.0, 3.0]])

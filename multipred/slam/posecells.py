@@ -97,7 +97,7 @@ class PoseCells:
         return self
 
     def _cell(self, position):
-        return tuple(int(round(float(p))) % s for p, s in zip(position, self.shape))
+        return tuple(round(float(p)) % s for p, s in zip(position, self.shape))
 
     @property
     def layer_size(self) -> float:

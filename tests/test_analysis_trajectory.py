@@ -1,0 +1,114 @@
+"""Trajectory metrics: ATE after rigid alignment, RPE, loop-closure scores, TUM files."""
+
+import numpy as np
+import pytest
+
+from multipred.analysis import (
+    align_rigid,
+    ate_errors,
+    ate_rmse,
+    loop_closure_scores,
+    read_tum,
+    revisits,
+    rpe,
+    write_tum,
+)
+
+
+def _moved(P, angle, t):
+    c, s = np.cos(angle), np.sin(angle)
+    out = P.copy()
+    out[:, 0] = c * P[:, 0] - s * P[:, 1] + t[0]
+    out[:, 1] = s * P[:, 0] + c * P[:, 1] + t[1]
+    out[:, 2] = P[:, 2] + angle
+    return out
+
+
+@pytest.fixture
+def ref():
+    rng = np.random.default_rng(0)
+    return np.column_stack([np.cumsum(rng.normal(0, 0.1, (50, 2)), axis=0),
+                            rng.uniform(-np.pi, np.pi, 50)])
+
+
+def test_ate_of_a_rigidly_moved_copy_is_zero_and_alignment_recovers_the_motion(ref):
+    est = _moved(ref, 0.7, (3.0, -2.0))
+    assert ate_rmse(est, ref) == pytest.approx(0.0, abs=1e-12)
+    R, _t = align_rigid(est, ref)
+    assert np.arctan2(R[1, 0], R[0, 0]) == pytest.approx(-0.7)
+    assert ate_rmse(est, ref, align=False) > 1.0
+
+
+def test_alignment_is_the_least_squares_rigid_motion(ref):
+    rng = np.random.default_rng(1)
+    est = _moved(ref, -1.1, (0.5, 0.2))
+    est[:, :2] += rng.normal(0, 0.05, (50, 2))
+    best = ate_rmse(est, ref)
+    R, t = align_rigid(est, ref)
+    a0 = np.arctan2(R[1, 0], R[0, 0])
+    for _ in range(50):                   # any other rigid motion does worse (an oracle)
+        da, dt = rng.normal(0, 0.02), rng.normal(0, 0.02, 2)
+        other = _moved(est, a0 + da, t + dt)
+        e = np.hypot(other[:, 0] - ref[:, 0], other[:, 1] - ref[:, 1])
+        assert np.sqrt(np.mean(e * e)) >= best - 1e-12
+    e = ate_errors(est, ref)
+    assert e.shape == (50,) and np.sqrt(np.mean(e ** 2)) == pytest.approx(best)
+
+
+def test_rpe_sees_one_jump_and_ignores_a_global_motion(ref):
+    est = _moved(ref, 0.3, (1.0, 1.0))
+    assert rpe(est, ref)["translation_rmse"] == pytest.approx(0.0, abs=1e-12)
+    jump = ref.copy()
+    jump[25:, 0] += 0.4                   # a 0.4 m jump between steps 24 and 25, in x
+    r = rpe(jump, ref, delta=1)
+    # only the pair (24, 25) is wrong, by 0.4 m: RMSE over 49 pairs
+    assert r["translation_rmse"] == pytest.approx(0.4 / np.sqrt(49))
+    assert r["rotation_rmse"] == pytest.approx(0.0, abs=1e-12) and r["n"] == 49
+    with pytest.raises(ValueError, match="delta"):
+        rpe(est, ref, delta=50)
+
+
+def test_loop_closure_scores_on_a_hand_made_run():
+    # an out-and-back corridor: steps 0-9 go out along x, 10-19 come back facing the same way
+    x = np.concatenate([np.arange(10), np.arange(9, -1, -1)]) * 0.2
+    ref = np.column_stack([x, np.zeros(20), np.zeros(20)])
+    rev = revisits(ref, distance_tol=0.1, heading_tol=0.5, min_gap=5)
+    assert rev.tolist() == [False] * 12 + [True] * 8
+    place = np.arange(20)
+    closure = np.zeros(20, bool)
+    place[15], closure[15] = 4, True      # correct: step 15 is at x = 0.8 = step 4
+    place[17], closure[17] = 9, True      # wrong: step 17 is at 0.4, step 9 at 1.8
+    s = loop_closure_scores(ref, closure, place, distance_tol=0.1, heading_tol=0.5, min_gap=5)
+    assert s["precision"] == 0.5 and s["n"] == 2
+    assert s["recall"] == pytest.approx(1 / 8) and s["n_revisits"] == 8
+    with pytest.raises(ValueError, match="place_step"):
+        loop_closure_scores(ref, closure, place[:-1])
+
+
+def test_tum_round_trip_and_bad_lines(tmp_path, ref):
+    t = np.arange(50) * 0.5
+    p = write_tum(tmp_path / "a.tum", t, ref)
+    line = p.read_text().splitlines()[0].split()
+    assert len(line) == 8 and float(line[3]) == 0.0
+    t2, P2 = read_tum(p)
+    np.testing.assert_array_equal(t2, t)
+    np.testing.assert_allclose(P2[:, :2], ref[:, :2], atol=0)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (P2[:, 2] - ref[:, 2]))), 0.0, atol=1e-12)
+    (tmp_path / "b.tum").write_text("# header\n0 1 2 0 0 0 0 1\n1 2 3\n")
+    with pytest.raises(ValueError, match="8 numbers"):
+        read_tum(tmp_path / "b.tum")
+    with pytest.raises(ValueError, match="times"):
+        write_tum(tmp_path / "c.tum", t[::-1], ref)
+    with pytest.raises(ValueError, match="poses"):
+        write_tum(tmp_path / "c.tum", t, ref[:, :2])
+
+
+def test_bad_trajectories_are_refused_by_name(ref):
+    with pytest.raises(ValueError, match="estimate"):
+        ate_rmse(ref[:, :2], ref)
+    with pytest.raises(ValueError, match="same number"):
+        ate_rmse(ref[:10], ref)
+    bad = ref.copy()
+    bad[3, 0] = np.nan
+    with pytest.raises(ValueError, match="reference"):
+        ate_rmse(ref, bad)

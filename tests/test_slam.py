@@ -1,0 +1,241 @@
+"""RatSLAM back-end: pose-cell dynamics, injection, relaxation, dead reckoning, checks, bytes."""
+
+import numpy as np
+import pytest
+
+from multipred.analysis import ate_rmse
+from multipred.slam import ExperienceMap, PoseCells, RatSLAM
+from multipred.slam import _numpy_ops as N
+from multipred.slam.posecells import numba_usable
+from multipred.slam.se2 import between, compose, wrap
+
+SMALL = (15, 15, 36)  # 10-degree layers as OpenRatSLAM: coarser layers slow the packet down
+
+
+def _circ_diff(a, b, n):
+    d = (a - b) % n
+    return np.minimum(d, n - d)
+
+
+def test_kernels_sum_to_one_and_convolution_matches_direct_sum():
+    k = N.gaussian_kernel(5, 2.0)
+    assert k.sum() == pytest.approx(1.0) and k[0] == pytest.approx(k[-1])
+    rng = np.random.default_rng(0)
+    P = rng.random((5, 6, 7))
+    out = N.wrap_convolve(P, k)
+    i, j, t = 4, 0, 6                     # an edge cell: every tap wraps somewhere
+    direct = sum(k[a] * k[b] * k[c] * P[(i + a - 2) % 5, (j + b - 2) % 6, (t + c - 2) % 7]
+                 for a in range(5) for b in range(5) for c in range(5))
+    assert out[i, j, t] == pytest.approx(direct, rel=1e-12)
+
+
+@pytest.mark.parametrize("layer,forward,left,axis,sign", [
+    (0, 0.1, 0.0, 0, +1),    # heading 0: forward is +x
+    (9, 0.1, 0.0, 1, +1),    # heading pi/2 (36 layers): forward is +y
+    (0, 0.0, 0.1, 1, +1),    # holonomic: left at heading 0 is +y
+    (18, 0.0, 0.1, 1, -1),   # left at heading pi is -y
+])
+def test_path_integration_moves_the_packet_by_the_displacement_across_the_wrap(
+        layer, forward, left, axis, sign):
+    pc = PoseCells(SMALL, 0.1, backend="numpy")
+    start = np.array([7.0, 7.0, float(layer)])
+    pc.reset(start)
+    for _ in range(3):                    # let the packet settle
+        pc.step(0.0, 0.0, 0.0)
+    before = pc.peak.copy()
+    n = 24                                # 24 cells: more than one full wrap of 15
+    for _ in range(n):
+        pc.step(forward, left, 0.0)
+    moved = (pc.peak[axis] - before[axis]) * sign % SMALL[axis]
+    # the packet spans neighbouring layers, whose headings differ by +-10 degrees: it moves
+    # about 1.5 % slower than commanded (0.36 of 24 cells)
+    assert _circ_diff(moved, n % SMALL[axis], SMALL[axis]) < 0.5
+    other = 1 - axis
+    assert _circ_diff(pc.peak[other], before[other], SMALL[other]) < 0.3
+    assert _circ_diff(pc.peak[2], before[2], SMALL[2]) < 0.3
+
+
+def test_path_integration_rotates_across_the_theta_wrap_with_sub_layer_steps():
+    pc = PoseCells(SMALL, 0.1, backend="numpy")
+    pc.reset((7, 7, 30))
+    for _ in range(3):
+        pc.step(0.0, 0.0, 0.0)
+    before = pc.peak[2]
+    step = 0.4 * pc.layer_size            # 0.4 layers a step
+    for _ in range(30):                   # 12 layers: from 30 across 36 -> 6
+        pc.step(0.0, 0.0, step)
+    assert _circ_diff(pc.peak[2], (before + 12.0) % 36, 36) < 0.3
+    assert pc.activity.sum() == pytest.approx(1.0)
+
+
+def test_injection_pulls_the_peak_to_the_injected_cell():
+    pc = PoseCells(SMALL, 0.1, backend="numpy")
+    pc.reset((4, 4, 3))
+    pc.step(0.0, 0.0, 0.0)
+    target = np.array([8.0, 5.0, 9.0])
+    for _ in range(10):
+        pc.inject(target, 0.15)
+        pc.step(0.0, 0.0, 0.0)
+    assert np.all(_circ_diff(pc.peak, target, np.array(SMALL)) < 0.5)
+    pc2 = PoseCells(SMALL, 0.1, backend="numpy").reset((4, 4, 3))
+    pc2.step(0.0, 0.0, 0.0)
+    pc2.inject(target, 0.0)               # no energy, no pull
+    pc2.step(0.0, 0.0, 0.0)
+    assert np.all(_circ_diff(pc2.peak, [4, 4, 3], np.array(SMALL)) < 0.5)
+
+
+@pytest.mark.skipif(not numba_usable(), reason="Numba JIT disabled or missing")
+def test_numpy_twin_agrees_with_numba_kernel():
+    from multipred.slam import _kernels as K
+
+    rng = np.random.default_rng(3)
+    P = rng.random(SMALL) ** 8
+    P /= P.sum()
+    ke, ki = N.gaussian_kernel(7, 1.0), N.gaussian_kernel(5, 2.0)
+    for fwd, left, rot in [(0.3, -1.7, 0.4), (-2.2, 0.05, -3.6), (0.0, 0.0, 0.0)]:
+        a = N.update(P, ke, ki, 2e-5, fwd, left, rot)
+        b = K.update(P, ke, ki, 2e-5, fwd, left, rot)
+        np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-15)
+        P = a
+
+
+def _walk(n=400, seed=0, drift=0.004):
+    """Laps of a 1.6 m square room; odometry with a heading drift; truth and odometry poses."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 3 * 2 * np.pi, n)            # three laps of a circle of radius 0.8 m
+    truth = np.column_stack([0.8 * np.cos(t), 0.8 * np.sin(t), wrap(t + np.pi / 2)])
+    odo = [truth[0]]
+    for i in range(1, n):
+        m = between(truth[i - 1], truth[i])
+        m = m * (1 + rng.normal(0, 0.02, 3)) + [0.0, 0.0, drift]
+        odo.append(compose(odo[-1], m))
+    return truth, np.array(odo)
+
+
+def _place_views(truth, bins=8):
+    """Oracle views: a one-hot code of the angular sector of the true position."""
+    sector = (np.floor((np.arctan2(truth[:, 1], truth[:, 0]) + np.pi) / (2 * np.pi) * bins)
+              .astype(int) % bins)
+    Z = np.full((truth.shape[0], bins), 0.0)
+    Z[np.arange(truth.shape[0]), sector] = 1.0
+    return Z
+
+
+def test_view_threshold_zero_reproduces_dead_reckoning():
+    _truth, odo = _walk(120)
+    slam = RatSLAM(view_threshold=0.0, shape=SMALL, cell_size=0.1, backend="numpy")
+    rng = np.random.default_rng(1)
+    for o in odo:
+        r = slam.step(rng.normal(size=6), o)
+        assert not r.is_loop_closure
+    traj = slam.trajectory()
+    np.testing.assert_allclose(traj[:, :2], odo[:, :2], atol=1e-9)
+    np.testing.assert_allclose(wrap(traj[:, 2] - odo[:, 2]), 0.0, atol=1e-9)
+    np.testing.assert_allclose(r.pose, traj[-1], atol=1e-12)
+
+
+def test_views_that_recognise_revisits_correct_the_drift():
+    truth, odo = _walk(400)
+    Z = _place_views(truth)
+    slam = RatSLAM(view_threshold=0.5, view_metric="euclidean", shape=SMALL, cell_size=0.1,
+                   inject_skip_newest=0, backend="numpy")
+    for z, o in zip(Z, odo):
+        slam.step(z, o)
+    assert slam.loop_closures.sum() > 0
+    assert ate_rmse(slam.trajectory(), truth) < 0.5 * ate_rmse(odo, truth)
+
+
+def test_relaxation_of_a_synthetic_loop_with_one_closure_reduces_its_error():
+    rng = np.random.default_rng(2)
+    n = 12
+    ang = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    truth = np.column_stack([np.cos(ang), np.sin(ang), wrap(ang + np.pi / 2)])
+    m = ExperienceMap(correction=0.5, loops=50)
+    pose = truth[0].copy()
+    m.add_node(pose, 0, np.zeros(3), 0)
+    for i in range(1, n):
+        # odometry that drifts: a heading bias and a little noise
+        motion = between(truth[i - 1], truth[i]) + [0.0, 0.0, 0.04] + rng.normal(0, 0.01, 3)
+        pose = compose(pose, motion)
+        m.add_node(pose, i, np.zeros(3), i)
+        m.add_link(i - 1, i, motion, 1)
+    before = ate_rmse(m.poses, truth)
+    m.add_link(n - 1, 0, between(truth[n - 1], truth[0]), 1, closure=True)
+    for _ in range(10):
+        m.relax()
+    after = ate_rmse(m.poses, truth)
+    assert after < 0.5 * before
+
+
+def test_relaxation_leaves_a_consistent_chain_alone():
+    m = ExperienceMap()
+    m.add_node([0.0, 0.0, 0.0], 0, np.zeros(3), 0)
+    m.add_node([1.0, 0.0, 0.5], 1, np.zeros(3), 1)
+    m.add_link(0, 1, [1.0, 0.0, 0.5], 1)
+    before = m.poses
+    m.relax()
+    np.testing.assert_allclose(m.poses, before, atol=1e-14)
+
+
+@pytest.mark.skipif(not numba_usable(), reason="Numba JIT disabled or missing")
+def test_numpy_and_numba_backends_give_the_same_run():
+    truth, odo = _walk(150, seed=4)
+    Z = _place_views(truth)
+    runs = []
+    for backend in ("numpy", "numba"):
+        s = RatSLAM(view_threshold=0.5, view_metric="euclidean", shape=SMALL, cell_size=0.1,
+                    inject_skip_newest=2, backend=backend)
+        steps = [s.step(z, o) for z, o in zip(Z, odo)]
+        runs.append((s.trajectory(), [r.experience for r in steps], s.loop_closures))
+    np.testing.assert_allclose(runs[1][0], runs[0][0], atol=1e-9)
+    assert runs[1][1] == runs[0][1]
+    assert np.array_equal(runs[1][2], runs[0][2])
+
+
+def test_same_inputs_same_bytes_and_reset_restarts():
+    truth, odo = _walk(80, seed=5)
+    Z = _place_views(truth)
+    s = RatSLAM(view_threshold=0.5, view_metric="euclidean", shape=SMALL, cell_size=0.1)
+    for z, o in zip(Z, odo):
+        s.step(z, o)
+    a = s.trajectory().tobytes()
+    s.reset()
+    assert s.trajectory().shape == (0, 3)
+    for z, o in zip(Z, odo):
+        s.step(z, o)
+    assert s.trajectory().tobytes() == a
+
+
+def test_bad_input_is_refused_by_name():
+    s = RatSLAM(shape=SMALL)
+    with pytest.raises(ValueError, match="odometry is required"):
+        s.step(np.arange(4.0), None)
+    with pytest.raises(ValueError, match="odometry"):
+        s.step(np.arange(4.0), [0.0, np.nan, 0.0])
+    with pytest.raises(ValueError, match="odometry"):
+        s.step(np.arange(4.0), [0.0, 1.0])
+    assert s.n_steps == 0
+    s.step(np.arange(4.0), [0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="4-d representations"):
+        s.step(np.arange(5.0), [0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="NaN"):
+        s.step(np.array([0.0, 1.0, np.nan, 2.0]), [0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="cell_size"):
+        RatSLAM(cell_size=-1.0)
+    with pytest.raises(ValueError, match="excitation_width"):
+        RatSLAM(excitation_width=4)
+    with pytest.raises(ValueError, match="view_threshold|threshold"):
+        RatSLAM(view_threshold=-0.1)
+    with pytest.raises(ValueError, match="backend"):
+        RatSLAM(backend="cuda")
+    with pytest.raises(ValueError, match="shape"):
+        RatSLAM(shape=(21, 21))
+
+
+def test_view_cells_store_the_pose_cell_position_where_they_were_made():
+    s = RatSLAM(view_threshold=0.5, view_metric="euclidean", shape=SMALL, backend="numpy")
+    s.step(np.array([1.0, 0.0]), [0.0, 0.0, 0.0])
+    s.step(np.array([0.0, 1.0]), [0.1, 0.0, 0.0])
+    pcs = s.views.cell_pose_cells
+    assert pcs.shape == (2, 3) and np.all(np.isfinite(pcs))
+    np.testing.assert_allclose(pcs[0], [7, 7, 18])
