@@ -58,10 +58,13 @@ class OnlineLocaliser(LocaliserBase):
         Early stopping, as for :meth:`MultiPredNet.transform`.
     preprocessor : multipred.data.Preprocessor, optional
         Enables ``step(..., raw=True)`` (raw uint8 image, raw tactile vector).
+    slam : multipred.slam.RatSLAM, optional
+        A SLAM back-end after inference: ``step(sample, odometry=...)`` then gives
+        ``r.map_pose`` and ``r.is_loop_closure``.
     """
 
     def __init__(self, net, threshold=None, warm_start=True, amortised=True, max_iter=500,
-                 tol="reference", preprocessor=None):
+                 tol="reference", preprocessor=None, slam=None):
         if not isinstance(net, MultiPredNet):
             raise ValueError(f"net must be a MultiPredNet, got {type(net).__name__}")
         net._checked_weights()
@@ -80,7 +83,7 @@ class OnlineLocaliser(LocaliserBase):
                 "weights": net.weights, "latent_weights": net.latent_weights,
                 "amortiser": net.amortiser_, "preprocessing": pre}
         super().__init__(spec, threshold=threshold, warm_start=warm_start, amortised=amortised,
-                         max_iter=max_iter)
+                         max_iter=max_iter, slam=slam)
 
     def _refine(self, x, present, start):
         eng = self._engine
@@ -90,7 +93,7 @@ class OnlineLocaliser(LocaliserBase):
         return {"latent": out.z, "causes": out.c}, int(n_iter[0]), bool(conv[0])
 
 
-def replay(localiser, samples, poses=None, progress=False, desc="localise"):
+def replay(localiser, samples, poses=None, progress=False, desc="localise", odometry=None):
     """Feed a sequence to ``localiser`` one sample at a time; return every :class:`StepResult`.
 
     Parameters
@@ -102,13 +105,17 @@ def replay(localiser, samples, poses=None, progress=False, desc="localise"):
     poses : array_like, shape (n, 3), optional
     progress : bool
         Show a progress bar.
+    odometry : array_like, shape (n, 3), optional
+        Cumulative odometry per sample (needed when the localiser has a SLAM back-end).
     """
     from multipred._progress import progress as bar
 
     n = next(iter(samples.values())).shape[0]
     poses = None if poses is None else np.asarray(poses, np.float64)
+    odometry = None if odometry is None else np.asarray(odometry, np.float64)
     out = []
     for i in bar(range(n), enable=progress, desc=desc, unit="sample"):
         out.append(localiser.step({m: a[i] for m, a in samples.items()},
-                                  None if poses is None else poses[i]))
+                                  None if poses is None else poses[i],
+                                  odometry=None if odometry is None else odometry[i]))
     return out

@@ -65,6 +65,12 @@ class StepResult:
         memory is off).
     event : ViewCellEvent or None
         The memory's full record of the sample.
+    map_pose : ndarray, shape (3,) or None
+        With a SLAM back-end: the robot's pose in the map (x, y in m, theta in rad).
+    is_loop_closure : bool
+        With a SLAM back-end: this step closed a loop.
+    slam : multipred.slam.SLAMStep or None
+        The back-end's full record of the step.
     """
 
     z: np.ndarray
@@ -76,6 +82,9 @@ class StepResult:
     latency: float
     distance: float
     event: ViewCellEvent | None = None
+    map_pose: np.ndarray | None = None
+    is_loop_closure: bool = False
+    slam: object = None
 
 
 class LocaliserBase:
@@ -100,9 +109,13 @@ class LocaliserBase:
     max_iter : int
         Most inference updates per sample (0 allowed with a warm or amortised start: the start
         is the answer).
+    slam : multipred.slam.RatSLAM, optional
+        A SLAM back-end run on every representation after inference; ``step`` then needs
+        ``odometry`` and gives ``map_pose`` and ``is_loop_closure``.
     """
 
-    def __init__(self, spec, *, threshold=None, warm_start=True, amortised=True, max_iter=500):
+    def __init__(self, spec, *, threshold=None, warm_start=True, amortised=True, max_iter=500,
+                 slam=None):
         self.modalities = spec["modalities"]
         self.latent = spec["latent"]
         self.input_dims = spec["input_dims"]
@@ -123,15 +136,20 @@ class LocaliserBase:
         self.max_iter = int(max_iter)
         self.threshold = threshold
         self.memory = None if threshold is None else ViewCellMemory(threshold=threshold)
+        if slam is not None and (isinstance(slam, type) or not hasattr(slam, "pose_cells")):
+            raise ValueError(f"slam must be a multipred.slam.RatSLAM instance, got {slam!r}")
+        self.slam = slam
         self.reset()
 
     # ------------------------------------------------------------------ state
     def reset(self):
-        """Forget the previous sample's causes and every view cell."""
+        """Forget the previous sample's causes, every view cell and the SLAM map."""
         self._prev = None
         self.n_steps = 0
         if self.memory is not None:
             self.memory.reset()
+        if self.slam is not None:
+            self.slam.reset()
         return self
 
     # ------------------------------------------------------------------ inputs
@@ -191,7 +209,7 @@ class LocaliserBase:
         return x, present
 
     # ------------------------------------------------------------------ one sample
-    def step(self, sample, pose=None, raw=False) -> StepResult:
+    def step(self, sample, pose=None, raw=False, odometry=None) -> StepResult:
         """Localise ONE sample.
 
         Parameters
@@ -205,12 +223,22 @@ class LocaliserBase:
         raw : bool
             ``sample`` holds raw sensor values (uint8 image, raw tactile vector); apply the
             stored preprocessing first (see :meth:`preprocess`).
+        odometry : array_like, shape (3,)
+            The robot's cumulative odometry pose (x, y, theta); required with a SLAM back-end.
 
         Returns
         -------
         StepResult
         """
         t0 = time.perf_counter()
+        if self.slam is not None:
+            if odometry is None:
+                raise ValueError("odometry is required with a SLAM back-end: pass "
+                                 "step(sample, odometry=(x, y, theta))")
+            odometry = np.asarray(odometry, dtype=np.float64)
+            if odometry.shape != (3,) or not np.all(np.isfinite(odometry)):
+                raise ValueError(f"odometry must be 3 finite numbers (x, y, theta), got "
+                                 f"shape {odometry.shape}")
         if raw:
             sample = self.preprocess(sample)
         x, present = self._check_sample(sample)
@@ -230,10 +258,13 @@ class LocaliserBase:
             p = np.zeros(3) if pose is None else pose
             ev = self.memory.observe(z.astype(np.float64), p)
             cell, reloc, dist = ev.cell, ev.is_relocalisation, ev.distance
+        s = None if self.slam is None else self.slam.step(z.astype(np.float64), odometry)
         self.n_steps += 1
         return StepResult(z=z.copy(), cell=int(cell), is_relocalisation=bool(reloc),
                           n_iter=int(n_iter), converged=bool(conv), start=kind,
-                          latency=time.perf_counter() - t0, distance=float(dist), event=ev)
+                          latency=time.perf_counter() - t0, distance=float(dist), event=ev,
+                          map_pose=None if s is None else s.pose,
+                          is_loop_closure=bool(s is not None and s.is_loop_closure), slam=s)
 
     def result(self):
         """The view-cell memory's :class:`~multipred.analysis.ViewCellResult` so far."""
@@ -290,10 +321,12 @@ class Localiser(LocaliserBase):
     """:class:`LocaliserBase` with inference in plain NumPy (the runtime); see :func:`load`."""
 
     def __init__(self, spec, *, threshold=None, warm_start=True, amortised=True, max_iter=500,
-                 tol="reference"):
+                 tol="reference", slam=None):
         self._crit = _criteria(spec, tol)
         super().__init__(spec, threshold=threshold, warm_start=warm_start, amortised=amortised,
-                         max_iter=max_iter)
+                         max_iter=max_iter, slam=slam)
+        if self.slam is not None:  # the runtime's pose cells run in NumPy
+            self.slam.pose_cells.set_backend("numpy")
         dt = np.float32
         self._lr = {k: dt(v) for k, v in spec["cause_lr"].items()}
         self._slope = dt(spec["slope"])
@@ -478,7 +511,7 @@ def read_spec(path) -> dict:
 
 
 def load(path, threshold=None, warm_start=True, amortised=True, max_iter=500,
-         tol="reference") -> Localiser:
+         tol="reference", slam=None) -> Localiser:
     """Open an exported model (``multipred export``) as a :class:`Localiser`.
 
     Parameters
@@ -489,11 +522,14 @@ def load(path, threshold=None, warm_start=True, amortised=True, max_iter=500,
     tol : "reference", float or dict
         Stopping criteria on per-layer mean squared errors, as for ``MultiPredNet.transform``
         (``"reference"``: the criteria stored in the file).
+    slam : multipred.slam.RatSLAM, optional
+        A SLAM back-end after inference (its pose cells switched to the NumPy update, so the
+        runtime needs NumPy alone); ``step`` then needs ``odometry``.
 
     Returns
     -------
     Localiser
-        ``step(sample, pose=None, raw=False)`` / ``reset()``.
+        ``step(sample, pose=None, raw=False, odometry=None)`` / ``reset()``.
     """
     return Localiser(read_spec(path), threshold=threshold, warm_start=warm_start,
-                     amortised=amortised, max_iter=max_iter, tol=tol)
+                     amortised=amortised, max_iter=max_iter, tol=tol, slam=slam)

@@ -157,3 +157,22 @@ def test_bad_use_refused(trained):
         net.fit_amortiser(X, n_components=0)
     with pytest.raises(ValueError, match="subsets"):
         net.fit_amortiser(X, subsets=[["smell"]])
+
+
+def test_slam_back_end_after_inference_equals_slam_on_the_representations(trained):
+    from multipred.slam import RatSLAM
+
+    net, X = trained
+    data = {m: X[m][:15] for m in X}
+    odo = np.cumsum(np.full((15, 3), [0.02, 0.01, 0.05]), axis=0)
+    kw = {"view_threshold": 0.05, "shape": (11, 11, 36), "cell_size": 0.1}
+    loc = OnlineLocaliser(net, warm_start=False, amortised=False, max_iter=30,
+                          slam=RatSLAM(**kw))
+    res = replay(loc, data, odometry=odo)
+    ref = RatSLAM(**kw)
+    for r, o in zip(res, odo):
+        s = ref.step(r.z.astype(np.float64), o)
+        np.testing.assert_allclose(r.map_pose, s.pose, atol=1e-12)
+        assert r.is_loop_closure == s.is_loop_closure
+    with pytest.raises(ValueError, match="odometry is required"):
+        loc.step({m: X[m][0] for m in X})

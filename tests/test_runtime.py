@@ -227,6 +227,11 @@ import numpy as np
 from multipred.runtime import load
 loc = load(sys.argv[1], threshold=0.3, amortised=False, max_iter=5)
 r = loc.step({'visual': np.full(12, 0.5, np.float32)})
+from multipred.slam import RatSLAM
+slam = RatSLAM(view_threshold=0.1, shape=(9, 9, 36))
+s = load(sys.argv[1], amortised=False, max_iter=5, slam=slam).step(
+    {'visual': np.full(12, 0.5, np.float32)}, odometry=(0.0, 0.0, 0.0))
+assert slam.backend == 'numpy' and s.map_pose.shape == (3,)
 heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('numba', 'scipy', 'tqdm', 'torch'))
 print(r.n_iter, heavy)
 """
@@ -239,6 +244,33 @@ def test_runtime_imports_numpy_alone(model_file):
                        env=dict(os.environ, PYTHONPATH=str(ROOT)))
     assert p.returncode == 0, p.stderr
     assert p.stdout.split()[0] == "5" and p.stdout.strip().endswith("[]")
+
+
+def test_slam_in_the_runtime_agrees_with_the_package_and_needs_odometry(model_file):
+    from multipred.slam import RatSLAM
+
+    # the 4 places' representations lie >= 1e-4 apart (random weights, 3 latents)
+    kw = {"view_threshold": 4e-5, "view_metric": "euclidean", "shape": (11, 11, 36),
+          "cell_size": 0.1, "inject_skip_newest": 1}
+    loc = load(model_file, amortised=False, warm_start=False, max_iter=20,
+               slam=RatSLAM(**kw))
+    assert loc.slam.backend == "numpy"
+    with pytest.raises(ValueError, match="odometry is required"):
+        loc.step(_sample(0))
+    with pytest.raises(ValueError, match="odometry must be 3 finite"):
+        loc.step(_sample(0), odometry=(0.0, np.nan, 0.0))
+    rng = np.random.default_rng(7)
+    odo = np.cumsum(np.column_stack([np.full(30, 0.005), np.zeros(30), np.full(30, 0.02)]), 0)
+    samples = [_sample(int(rng.integers(0, 4))) for _ in range(30)]  # 4 places, revisited
+    res = [loc.step(x, odometry=o) for x, o in zip(samples, odo)]
+    ref = RatSLAM(**kw)                   # the package's own (Numba where usable)
+    steps = [ref.step(r.z.astype(np.float64), o) for r, o in zip(res, odo)]
+    np.testing.assert_allclose(loc.slam.trajectory(), ref.trajectory(), atol=1e-9)
+    assert [r.is_loop_closure for r in res] == [s.is_loop_closure for s in steps]
+    assert any(r.is_loop_closure for r in res)
+    np.testing.assert_allclose(res[-1].map_pose, steps[-1].pose, atol=1e-9)
+    loc.reset()
+    assert loc.slam.n_steps == 0
 
 
 def test_header_is_plain_json(model_file):

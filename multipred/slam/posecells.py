@@ -22,8 +22,12 @@ def numba_usable() -> bool:
     import importlib.util
     import os
 
-    return importlib.util.find_spec("numba") is not None and \
-        os.environ.get("NUMBA_DISABLE_JIT", "0") in ("", "0")
+    if os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"):
+        return False
+    try:
+        return importlib.util.find_spec("numba") is not None
+    except (ImportError, ValueError):
+        return False
 
 
 class PoseCells:
@@ -72,6 +76,13 @@ class PoseCells:
         if 2 * self.decode_radius + 1 > min(shape):
             raise ValueError(f"decode_radius must leave the window (2 r + 1 cells) no wider "
                              f"than the smallest axis {min(shape)}, got {self.decode_radius}")
+        self.set_backend(backend)
+        self.k_exc = _numpy_ops.gaussian_kernel(self.excitation_width, self.excitation_variance)
+        self.k_inh = _numpy_ops.gaussian_kernel(self.inhibition_width, self.inhibition_variance)
+        self.reset()
+
+    def set_backend(self, backend):
+        """Switch the update between the Numba kernels and the NumPy twin (state is kept)."""
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         if backend == "numba" and not numba_usable():
@@ -79,14 +90,12 @@ class PoseCells:
                              "use backend='numpy'")
         self.backend = "numba" if backend == "numba" or (backend == "auto" and
                                                          numba_usable()) else "numpy"
-        self.k_exc = _numpy_ops.gaussian_kernel(self.excitation_width, self.excitation_variance)
-        self.k_inh = _numpy_ops.gaussian_kernel(self.inhibition_width, self.inhibition_variance)
         self._ops = _numpy_ops
         if self.backend == "numba":
             from multipred.slam import _kernels
 
             self._ops = _kernels
-        self.reset()
+        return self
 
     def reset(self, position=None):
         """All activity in one cell: the centre, or ``position`` (cells, rounded)."""
