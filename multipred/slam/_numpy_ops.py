@@ -22,9 +22,15 @@ def wrap_convolve(P: np.ndarray, k: np.ndarray) -> np.ndarray:
     h = k.shape[0] // 2
     out = P
     for axis in range(3):
+        n = out.shape[axis]
+        pad = [(0, 0)] * 3
+        pad[axis] = (h, h)
+        W = np.pad(out, pad, mode="wrap")        # W[i + h] = out[i mod n] along the axis
         acc = np.zeros_like(out)
-        for j in range(k.shape[0]):
-            acc += k[j] * np.roll(out, h - j, axis=axis)
+        for j in range(k.shape[0]):              # tap j reads out[i + j - h]
+            idx = [slice(None)] * 3
+            idx[axis] = slice(j, j + n)
+            acc += k[j] * W[tuple(idx)]
         out = acc
     return out
 

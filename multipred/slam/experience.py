@@ -129,7 +129,8 @@ class ExperienceMap:
         f, t, d, heading, facing, deg = self._link_arrays()
         n = self.n_nodes
         P = self._poses[:n]
-        k = self.correction
+        ends = np.concatenate([f, t])
+        scale = self.correction / deg
         resid = 0.0
         for _ in range(loops):
             pf, pt = P[f], P[t]
@@ -138,12 +139,9 @@ class ExperienceMap:
             ey = pt[:, 1] - (pf[:, 1] + d * np.sin(ang))
             eth = wrap(pf[:, 2] + facing - pt[:, 2])
             resid = float(np.mean(np.hypot(ex, ey)))
-            cx = np.bincount(f, ex, n) - np.bincount(t, ex, n)
-            cy = np.bincount(f, ey, n) - np.bincount(t, ey, n)
-            cth = np.bincount(t, eth, n) - np.bincount(f, eth, n)
-            P[:, 0] += k * cx / deg
-            P[:, 1] += k * cy / deg
-            P[:, 2] = wrap(P[:, 2] + k * cth / deg)
+            P[:, 0] += np.bincount(ends, np.concatenate([ex, -ex]), n) * scale
+            P[:, 1] += np.bincount(ends, np.concatenate([ey, -ey]), n) * scale
+            P[:, 2] = wrap(P[:, 2] + np.bincount(ends, np.concatenate([-eth, eth]), n) * scale)
         return resid
 
     def pose_at(self, node, motion) -> np.ndarray:
