@@ -247,6 +247,8 @@ class TactileAttention:
             [self.standoff] + ([] if cfg.standoff is not None else
                                [cfg.standoff_fraction * gap_long, max(gap_long - 0.01, 0.0)])))
         self.region = None if region is None else tuple(float(v) for v in region)
+        #: waypoints (x, y) the base visits in order before exploring again (a transit)
+        self.route: list[tuple[float, float]] = []
         self.probe = probe
         r0, r1, nr = cfg.map_radii
         b0, b1, nb = cfg.map_bearings
@@ -378,8 +380,23 @@ class TactileAttention:
               and t - self.t_mode > cfg.interrupt_after):
             self._interrupt(t, head_pose)
 
+    def _follow_route(self, t) -> bool:
+        """Orient to the next waypoint of :attr:`route` (dropping those reached); True if so."""
+        bx, by = self._base[0], self._base[1]
+        while self.route and math.hypot(self.route[0][0] - bx, self.route[0][1] - by) < 0.3:
+            self.route.pop(0)
+        if not self.route:
+            return False
+        wx, wy = self.route[0]
+        self._start("orient", t, (wx, wy, math.atan2(wy - by, wx - bx)), np.array([wx, wy]))
+        self.pending, self.t_arrive, self.exploring = None, None, False
+        return True
+
     def _decide(self, t, head_pose):
-        """An idle decision: dwell on salient contacts if there are any, else orient freely."""
+        """An idle decision: follow the route if there is one; else dwell on salient contacts
+        if there are any, else orient freely."""
+        if self.route and self._follow_route(t):
+            return
         cfg = self.cfg
         world, sal, contact = self.salience(t, head_pose, noise=False)
         peak = float(sal.max()) if len(sal) else -np.inf

@@ -28,11 +28,20 @@ from simulation.whiskers import WhiskerArray, WhiskerConfig, peak_reach
 
 @dataclass(frozen=True)
 class OdometryConfig:
-    """Odometry noise: relative translation noise per step and a heading drift rate (rad/s)."""
+    """Odometry errors per simulation tick, in the robot's frame.
+
+    ``translation_noise`` / ``rotation_noise``: relative random error of each tick's motion
+    (standard deviation); ``translation_scale`` / ``rotation_scale``: relative systematic error
+    (a wheel radius or wheel-base calibration error: the distance or turn read is
+    ``1 + scale`` times the true one); ``drift_rate``: standard deviation (rad/s) of a constant
+    heading drift drawn once per recording.
+    """
 
     translation_noise: float = 0.02
     rotation_noise: float = 0.02
     drift_rate: float = 0.001
+    translation_scale: float = 0.0
+    rotation_scale: float = 0.0
 
 
 class WhiskEyeSim:
@@ -124,7 +133,8 @@ class WhiskEyeSim:
 
     # -- recording ---------------------------------------------------------------------------------
     def record(self, n_samples: int, start_pose=(0.0, 0.0, 0.0), *, region=None,
-               progress: bool = False, meta: dict | None = None) -> Dataset:
+               progress: bool = False, meta: dict | None = None,
+               region_schedule=None) -> Dataset:
         """Let the robot explore from ``start_pose`` and return ``n_samples`` samples.
 
         Parameters
@@ -139,6 +149,11 @@ class WhiskEyeSim:
             Show a progress bar (or advance the given tqdm-like bar, one step per sample).
         meta : dict, optional
             Extra entries for the Dataset's meta (e.g. suite and set names).
+        region_schedule : sequence of (int, region) or (int, region, waypoints), optional
+            In increasing sample order: from that sample on, the robot explores that region
+            (one continuous run through several regions; replaces ``region`` from the first
+            entry's sample on), after first driving through the waypoints ``((x, y), ...)``
+            if given (a transit, e.g. through a doorway).
         """
         n = check_positive_int(n_samples, "n_samples")
         if self.client is None:
@@ -156,6 +171,16 @@ class WhiskEyeSim:
             region = tuple(float(v) for v in region)
             if len(region) != 4 or region[0] >= region[1] or region[2] >= region[3]:
                 raise ValueError(f"region must be (xmin, xmax, ymin, ymax), got {region!r}")
+        schedule = []
+        for entry in (region_schedule or ()):
+            first, reg = entry[0], tuple(float(v) for v in entry[1])
+            route = [(float(x), float(y)) for x, y in (entry[2] if len(entry) > 2 else ())]
+            if len(reg) != 4 or reg[0] >= reg[1] or reg[2] >= reg[3] or \
+                    (schedule and int(first) <= schedule[-1][0]):
+                raise ValueError(f"region_schedule must hold (first sample, (xmin, xmax, ymin, "
+                                 f"ymax)[, waypoints]) in increasing sample order, got "
+                                 f"{region_schedule!r}")
+            schedule.append((int(first), reg, route))
         robot, wh, T = self.robot, self.whiskers, self.timings
         robot.reset(x0, y0, th0)
         wh.theta[:] = wh.cfg.amplitude * -1.0 + wh.cfg.bias
@@ -183,6 +208,9 @@ class WhiskEyeSim:
         k, taken, clock = 0, 0, time.perf_counter
         try:
             while taken < n:
+                while schedule and schedule[0][0] <= taken:
+                    _first, att.region, att.route = schedule.pop(0)
+                    att.route = list(att.route)
                 k += 1
                 t = k * self.dt
                 c0 = clock()
@@ -243,8 +271,8 @@ class WhiskEyeSim:
         c, s = np.cos(prev[2]), np.sin(prev[2])
         local = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
         e = self.rng.normal(0.0, 1.0, 3)
-        local = local * (1.0 + oc.translation_noise * e[:2])
-        dth = dth * (1.0 + oc.rotation_noise * e[2]) + drift * self.dt
+        local = local * (1.0 + oc.translation_scale + oc.translation_noise * e[:2])
+        dth = dth * (1.0 + oc.rotation_scale + oc.rotation_noise * e[2]) + drift * self.dt
         co, so = np.cos(odo[2]), np.sin(odo[2])
         return np.array([odo[0] + co * local[0] - so * local[1],
                          odo[1] + so * local[0] + co * local[1], odo[2] + dth])

@@ -10,6 +10,12 @@ quadrant (loop closures between them), sets 5 and 6 share the north-west quadran
 reaches into the northern half of the south-west quadrant explored by set 1, and set 4 keeps to
 the south-east quadrant alone.
 
+``trial``: a field trial to map. The ``sim`` arena's training set (as in ``sim``) and ``run``,
+one continuous recording of 3000 whisks that laps the arena through its four doorways,
+twice anticlockwise (SW, SE, NE, NW) and then once clockwise, so that places are revisited
+from other headings, with the wheel odometry of :data:`ROBOTINO_ODOMETRY`. It is the input of
+``multipred slam`` and of ``multipred reproduce --suite trial``.
+
 Every batch gets its own simulator seeded from ``(seed, set index, batch index)``, so a suite
 regenerates bit-identically on one machine (not across CPUs: docs/simulator.md), and a single
 set can be regenerated without the others.
@@ -26,26 +32,72 @@ from multipred._progress import progress as progress_bar
 from multipred._validation import check_positive_float
 from multipred.data.dataset import Dataset, concatenate
 from simulation.arenas import QUADRANTS, get_arena
-from simulation.recorder import WhiskEyeSim
+from simulation.recorder import OdometryConfig, WhiskEyeSim
 
 
 @dataclass(frozen=True)
 class Batch:
-    """One recording: ``n`` samples from ``start`` (x, y, theta), optionally in ``region``."""
+    """One recording: ``n`` samples from ``start`` (x, y, theta), optionally in ``region``.
+
+    ``legs``: ``((n_1, region_1, waypoints_1), ...)`` for one continuous recording that, leg
+    after leg, drives through the waypoints (none: ``()``) and explores the region (then
+    ``n`` is their sum).
+    """
 
     n: int
     start: tuple
     region: tuple | None = None
+    legs: tuple | None = None
 
 
 @dataclass(frozen=True)
 class SetSpec:
-    """A data set: its arena (name, layout) and the batches concatenated into it."""
+    """A data set: its arena (name, layout), the batches concatenated into it, and optionally
+    the odometry errors of its recordings (:class:`~simulation.recorder.OdometryConfig`)."""
 
     name: str
     arena: str
     layout: str | None
     batches: tuple
+    odometry: OdometryConfig | None = None
+
+
+#: Wheel odometry of a Robotino-like omnidirectional base (three omni-wheels), per tick.
+#: Wheel odometry errors split into systematic ones (wheel radius and wheel-base calibration:
+#: the same relative error on every metre and every radian) and random ones (slip, encoder
+#: quantisation), the split of Borenstein and Feng's UMBmark (1996); systematic errors
+#: dominate on a flat indoor floor. The values are those typical of an uncalibrated
+#: indoor base, not a measured Robotino calibration: 2 % over-read distance, 3 % under-read
+#: rotation (omni-wheel rollers slip most when the base turns), 2 % random error per tick on
+#: both, and a constant heading drift of 0.0005 rad/s standard deviation (about 1.7 degrees per
+#: minute, a small gyro-free bias). ``docs/slam.md`` states what the trial's odometry-only ATE
+#: comes to with them.
+ROBOTINO_ODOMETRY = OdometryConfig(translation_noise=0.02, rotation_noise=0.02,
+                                   drift_rate=0.0005, translation_scale=0.02,
+                                   rotation_scale=-0.03)
+
+#: the trial run's legs: explore a quadrant's open middle, then drive through the doorway to
+#: the next one (waypoints 0.8 m either side of the doorway's centre) and explore there
+_TRIAL_STOPS = {"SW": (-4.5, -0.5, -2.8, -0.2), "SE": (0.5, 4.5, -2.8, -0.2),
+                "NE": (0.5, 4.5, 0.2, 2.8), "NW": (-4.5, -0.5, 0.2, 2.8)}
+_TRIAL_DOORS = {("SW", "SE"): ((-0.8, -1.55), (0.8, -1.55)),
+                ("SE", "NE"): ((2.55, -0.8), (2.55, 0.8)),
+                ("NE", "NW"): ((0.8, 1.55), (-0.8, 1.55)),
+                ("NW", "SW"): ((-2.55, 0.8), (-2.55, -0.8))}
+
+
+def _trial_legs(n_explore=180, n_transit=70):
+    """Two anticlockwise laps then one clockwise: 12 explorations and 12 transits."""
+    route = ["SW", "SE", "NE", "NW"] * 2 + ["SW", "NW", "NE", "SE"]
+    legs = []
+    for i, q in enumerate(route):
+        nxt = route[i + 1] if i + 1 < len(route) else "SW"
+        door = _TRIAL_DOORS.get((q, nxt)) or _TRIAL_DOORS[(nxt, q)][::-1]
+        legs += [(n_explore, _TRIAL_STOPS[q], ()), (n_transit, _TRIAL_STOPS[nxt], door)]
+    return tuple(legs)
+
+
+_TRIAL_LEGS = _trial_legs()
 
 
 _Q = QUADRANTS
@@ -72,6 +124,11 @@ SUITES: dict[str, tuple[SetSpec, ...]] = {
         SetSpec("test6", "sim", None, (Batch(400, (-0.8, 2.5, 3.0), _Q["NW"]),)),
     ),
 }
+SUITES["trial"] = (
+    SUITES["sim"][0],
+    SetSpec("run", "sim", None, (Batch(sum(leg[0] for leg in _TRIAL_LEGS), (-2.2, -2.4, 0.4),
+                                       legs=_TRIAL_LEGS),), odometry=ROBOTINO_ODOMETRY),
+)
 
 
 def suite_names() -> list[str]:
@@ -88,9 +145,15 @@ def scaled(n: int, scale: float) -> int:
     return max(1, round(n * scale))
 
 
+def _batch_size(b: Batch, scale: float) -> int:
+    if b.legs is None:
+        return scaled(b.n, scale)
+    return sum(scaled(leg[0], scale) for leg in b.legs)
+
+
 def suite_sizes(suite: str, scale: float = 1.0) -> dict[str, int]:
     """``{set name: number of samples}`` for ``suite`` at ``scale``."""
-    return {s.name: sum(scaled(b.n, scale) for b in s.batches) for s in _specs(suite)}
+    return {s.name: sum(_batch_size(b, scale) for b in s.batches) for s in _specs(suite)}
 
 
 def _specs(suite):
@@ -110,11 +173,17 @@ def generate_set(suite: str, name: str, *, seed: int = 0, scale: float = 1.0,
     spec = specs[index]
     arena = get_arena(spec.arena, spec.layout)
     parts = []
+    if spec.odometry is not None:
+        sim_kwargs = {"odometry": spec.odometry} | dict(sim_kwargs)
     for b, batch in enumerate(spec.batches):
         bseed = batch_seed(seed, index, b)
+        schedule = None
+        if batch.legs is not None:
+            firsts = np.cumsum([0] + [scaled(leg[0], scale) for leg in batch.legs])[:-1]
+            schedule = [(int(f), leg[1], leg[2]) for f, leg in zip(firsts, batch.legs)]
         with WhiskEyeSim(arena, seed=bseed, **sim_kwargs) as sim:
-            parts.append(sim.record(scaled(batch.n, scale), batch.start, region=batch.region,
-                                    progress=progress,
+            parts.append(sim.record(_batch_size(batch, scale), batch.start, region=batch.region,
+                                    progress=progress, region_schedule=schedule,
                                     meta={"suite": suite, "set": name, "seed": bseed}))
     first = parts[0].meta
     meta = {k: v for k, v in first.items() if k not in ("start_pose", "region", "behaviour",
@@ -126,13 +195,29 @@ def generate_set(suite: str, name: str, *, seed: int = 0, scale: float = 1.0,
     return concatenate(parts, meta=meta)
 
 
+def odometry_ate(ds: Dataset) -> dict:
+    """Odometry-only trajectory error of one continuous recording against its base poses.
+
+    Returns ``{"ate_rmse": m (after a rigid SE(2) alignment), "final_error": m (as recorded,
+    no alignment), "path_length": m}``.
+    """
+    from multipred.analysis.trajectory import ate_errors, ate_rmse
+
+    if ds.odometry is None or ds.base_poses is None:
+        raise ValueError("the Dataset holds no odometry or base poses")
+    steps = np.diff(ds.base_poses[:, :2], axis=0)
+    return {"ate_rmse": ate_rmse(ds.odometry, ds.base_poses),
+            "final_error": float(ate_errors(ds.odometry, ds.base_poses, align=False)[-1]),
+            "path_length": float(np.hypot(steps[:, 0], steps[:, 1]).sum())}
+
+
 def generate_suite(suite: str = "sim", seed: int = 0, scale: float = 1.0, progress=True, *,
                    sets=None, **sim_kwargs) -> dict[str, Dataset]:
     """Generate a whole data suite: ``{"train": Dataset, "test1": Dataset, ...}``.
 
     Parameters
     ----------
-    suite : {"sim", "physical"}
+    suite : {"sim", "physical", "trial"}
     seed : int
         Suite seed; the same seed regenerates the same bytes.
     scale : float

@@ -11,7 +11,9 @@ HELP = "generate the simulated WhiskEye data suites (one .npz file per set)"
 DESCRIPTION = (
     "Run the pybullet WhiskEye simulator to generate a data suite as the paper used it: "
     "'sim' (four-quadrant arena, 2400 training samples and 6 test sets of 400) or 'physical' "
-    "(elliptical arena, 1270 training samples and 4 test sets of 73). Writes DIR/<set>.npz for "
+    "(elliptical arena, 1270 training samples and 4 test sets of 73) or 'trial' (the sim arena's "
+    "training set and one 3000-whisk run lapping the arena with wheel-odometry drift, to map "
+    "with 'multipred slam'). Writes DIR/<set>.npz for "
     "every set (and, with --mat, the authors' .mat layout in DIR/<set>/). The same seed gives "
     "the same bytes; --scale shrinks every count for quick runs.")
 
@@ -64,7 +66,22 @@ def run(args) -> int:
               f"{lo[1]:>8.2f}..{hi[1]:<6.2f}{stalls:>8}  {path.name}")
     if not args.no_diagnostics:
         print_diagnostics(suite)
+        print_odometry(suite)
     return 0
+
+
+def print_odometry(suite: dict) -> None:
+    """Print the odometry-only trajectory error of each set recorded in one continuous run."""
+    from simulation.suites import odometry_ate
+
+    rows = [(name, odometry_ate(ds)) for name, ds in suite.items()
+            if len(ds.meta.get("batches", [])) == 1 and len(ds) >= 3]
+    if not rows:
+        return
+    print("odometry alone (continuous recordings; ATE after a rigid SE(2) alignment):")
+    for name, r in rows:
+        print(f"  {name}: ATE {r['ate_rmse']:.3f} m, end error {r['final_error']:.3f} m over "
+              f"{r['path_length']:.1f} m of path")
 
 
 def print_diagnostics(suite: dict) -> None:

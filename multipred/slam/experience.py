@@ -47,6 +47,7 @@ class ExperienceMap:
         self._step = np.empty(16, np.int64)
         self.n_nodes = 0
         self._links: list[tuple] = []
+        self._link_closure: list[bool] = []
         self._link_set: set[tuple[int, int]] = set()
         self._arrays = None
         self.n_closures = 0
@@ -77,6 +78,11 @@ class ExperienceMap:
         """``(n_links, 6)``: from, to, distance (m), heading, facing (rad), steps between."""
         return np.array(self._links, dtype=np.float64).reshape(-1, 6)
 
+    @property
+    def link_closures(self) -> np.ndarray:
+        """``(n_links,)`` bool: the links made by a loop closure."""
+        return np.asarray(self._link_closure, dtype=bool)
+
     # ------------------------------------------------------------------ growth
     def add_node(self, pose, view_cell, pose_cell, step) -> int:
         """Append a node; returns its id."""
@@ -105,6 +111,7 @@ class ExperienceMap:
         d = float(np.hypot(motion[0], motion[1]))
         heading = float(np.arctan2(motion[1], motion[0])) if d > 0 else 0.0
         self._links.append((f, t, d, heading, float(motion[2]), steps))
+        self._link_closure.append(bool(closure))
         self._link_set.add((f, t))
         self._arrays = None
         if closure:

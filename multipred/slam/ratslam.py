@@ -57,8 +57,10 @@ class RatSLAM:
     view_threshold : float
         View-cell novelty threshold on the distance ``view_metric`` (a representation closer
         than this to a stored view re-activates it; 0: every step makes a new view cell).
-    view_metric : {"correlation", "cosine", "euclidean"}
-        Distance between representations (:class:`~multipred.analysis.ViewCellMemory`).
+    view_metric : {"correlation", "cosine", "euclidean", "precomputed"}
+        Distance between representations (:class:`~multipred.analysis.ViewCellMemory`); with
+        ``"precomputed"`` each ``z`` is the row of distances from this step's view to every
+        earlier step's (e.g. template matching).
     shape : (int, int, int)
         Pose cells in x, y, theta (21, 21, 36).
     cell_size : float
@@ -102,9 +104,6 @@ class RatSLAM:
                  decode_radius=3, inject_energy=0.15, active_decay=1.0, decay_restore=0.05,
                  inject_skip_newest=10, experience_threshold=2.0, correction=0.5,
                  relax_loops=20, backend="auto"):
-        if view_metric == "precomputed":
-            raise ValueError("view_metric must be 'correlation', 'cosine' or 'euclidean' "
-                             "(RatSLAM holds the representations), got 'precomputed'")
         self.views = ViewCellMemory(threshold=view_threshold, metric=view_metric)
         self.view_threshold = self.views.threshold
         self.view_metric = view_metric
