@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "combine": "multipred.cli.combine",
     "export": "multipred.cli.export",
     "localise": "multipred.cli.localise",
+    "slam": "multipred.cli.slam",
 }
 
 
