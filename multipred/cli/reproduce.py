@@ -18,8 +18,9 @@ DESCRIPTION = (
 
 def add_arguments(p):
     p.add_argument("--suite", choices=SUITES, default="sim",
-                   help="data suite: 'sim' (four quadrants, 6 test sets; view cells and ROC) or "
-                        "'physical' (the elliptical arena, 4 test sets)")
+                   help="data suite: 'sim' (four quadrants, 6 test sets; view cells and ROC), "
+                        "'physical' (the elliptical arena, 4 test sets) or 'trial' (the SLAM "
+                        "comparison on one long run: ATE, RPE, loop closures per front end)")
     p.add_argument("--profile", choices=sorted(PROFILES), default="quick",
                    help="'quick': reduced counts and epochs (minutes); 'paper': the paper's "
                         "settings (200 epochs, full data; hours)")

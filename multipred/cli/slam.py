@@ -86,6 +86,9 @@ def run(args) -> int:
     from multipred.data import Preprocessor, read_sets
     from multipred.experiments import slam as S
 
+    if args.views == "model" and args.model is None:
+        raise ValueError("--views model needs --model (a trained-model folder or an exported "
+                         ".npz)")
     sets = read_sets(args.data)
     if "train" not in sets and args.views not in ("oracle", "odometry"):
         raise ValueError(f"--data {args.data} has no train.npz (needed for the preprocessing "
@@ -101,9 +104,6 @@ def run(args) -> int:
     latency_of = "RatSLAM.step"
     model = None
     if args.views == "model":
-        if args.model is None:
-            raise ValueError("--views model needs --model (a trained-model folder or an "
-                             "exported .npz)")
         if Path(args.model).is_file():
             res, thr, latency_of = _online(args, sets, run, settings)
             model = "exported"

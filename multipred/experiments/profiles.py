@@ -9,7 +9,7 @@ from __future__ import annotations
 import copy
 from dataclasses import asdict, dataclass, field, replace
 
-SUITES = ("sim", "physical")
+SUITES = ("sim", "physical", "trial")
 CONDITIONS = ("both", "visual", "tactile")
 
 

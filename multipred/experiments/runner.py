@@ -82,9 +82,10 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
 
     Parameters
     ----------
-    suite : {"sim", "physical"}
+    suite : {"sim", "physical", "trial"}
         Which data suite to generate (ignored when ``data`` is given, except for the
         suite-specific analyses: view cells and ROC need the ``sim`` suite's six test sets).
+        ``"trial"`` runs the SLAM comparison instead (:mod:`multipred.experiments.trial`).
     profile : {"quick", "paper"} or Profile
     out : path
         Output folder; stage artefacts go to ``out/stages`` (one seed) or
@@ -139,6 +140,12 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
     single = len(seeds) == 1
     folders = {s: out if single else out / f"seed-{s}" for s in seeds}
 
+    if suite == "trial":
+        from multipred.experiments.trial import reproduce_trial
+
+        return reproduce_trial(out, prof, seeds, models, data=data, quiet=quiet,
+                               command=command, workers=workers, scheduler=scheduler,
+                               t_start=t_start)
     graph = []
     for s in seeds:
         # absolute paths: a worker of an existing cluster may start in another folder

@@ -1,0 +1,76 @@
+"""``multipred slam`` on a small synthetic run: files, metrics, refusals; the trial rows' maths."""
+
+import json
+
+import numpy as np
+import pytest
+
+from multipred.analysis import ate_rmse, read_tum
+from multipred.cli import main
+from multipred.data import Dataset
+from multipred.experiments.slam import calibrate_threshold
+from multipred.slam.se2 import between, compose, wrap
+
+
+def _run_set(n=160, seed=0):
+    """Two laps of a 1.2 m circle with drifting odometry, tiny images and tactile vectors."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 4 * np.pi, n)
+    truth = np.column_stack([1.2 * np.cos(t), 1.2 * np.sin(t), wrap(t + np.pi / 2)])
+    odo = [truth[0]]
+    for i in range(1, n):
+        odo.append(compose(odo[-1], between(truth[i - 1], truth[i]) + [0.0, 0.0, 0.01]))
+    return Dataset(rng.integers(0, 255, (n, 4, 6, 3), dtype=np.uint8),
+                   rng.random((n, 72)).astype(np.float32), truth, odometry=np.array(odo),
+                   base_poses=truth, times=np.arange(n) * 1.0)
+
+
+@pytest.fixture
+def data_dir(tmp_path):
+    _run_set().save(tmp_path / "data" / "run.npz")
+    return tmp_path / "data"
+
+
+@pytest.mark.parametrize("views", ["odometry", "oracle"])
+def test_slam_command_writes_tum_files_metrics_and_figures(tmp_path, data_dir, views, capsys):
+    out = tmp_path / "out"
+    assert main(["slam", "--data", str(data_dir), "--views", views, "--out", str(out),
+                 "--no-progress"]) == 0
+    assert "ATE: SLAM" in capsys.readouterr().out
+    ds = _run_set()
+    for name, ref in (("truth", ds.base_poses), ("odometry", ds.odometry)):
+        t, P = read_tum(out / f"{name}.tum")
+        np.testing.assert_allclose(P[:, :2], ref[:, :2], atol=1e-12)
+        np.testing.assert_array_equal(t, ds.times)
+    _t, slam = read_tum(out / "slam.tum")
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["slam"]["ate_rmse"] == pytest.approx(ate_rmse(slam, ds.base_poses))
+    assert m["odometry"]["ate_rmse"] == pytest.approx(ate_rmse(ds.odometry, ds.base_poses))
+    for key in ("precision", "recall", "n"):
+        assert key in m["loop_closures"]
+    assert set(m["latency_ms"]) >= {"median", "p95"} and "rpe" in m["slam"]
+    if views == "odometry":                     # no views: dead reckoning, no closures
+        assert m["slam"]["ate_rmse"] == pytest.approx(m["odometry"]["ate_rmse"], abs=1e-9)
+        assert m["loop_closures"]["n"] == 0
+    else:                                       # true places: closures, all of them right
+        assert m["loop_closures"]["n"] > 0 and m["loop_closures"]["precision"] == 1.0
+    for fig in ("trajectories.png", "experience_map.png", "ate.png"):
+        assert (out / fig).stat().st_size > 1000
+
+
+def test_slam_command_refusals(tmp_path, data_dir, capsys):
+    assert main(["slam", "--data", str(data_dir), "--out", str(tmp_path / "o")]) == 2
+    assert "--views model needs --model" in capsys.readouterr().err
+    assert main(["slam", "--data", str(data_dir), "--views", "oracle", "--run", "nope",
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "--run 'nope'" in capsys.readouterr().err
+
+
+def test_threshold_rule_takes_the_quantile_of_far_pairs():
+    poses = np.array([[0.0, 0, 0], [0.5, 0, 0], [3.0, 0, 0], [6.0, 0, 0]])
+    D = np.array([[0, 1, 2, 3], [1, 0, 4, 5], [2, 4, 0, 6], [3, 5, 6, 0]], float)
+    # pairs > 1 m apart: (0,2)=2, (0,3)=3, (1,2)=4, (1,3)=5, (2,3)=6; the pair 0.5 m apart is out
+    assert calibrate_threshold(D, poses, rate=0.0) == 2.0
+    assert calibrate_threshold(D, poses, rate=0.5) == 4.0
+    with pytest.raises(ValueError, match="more than"):
+        calibrate_threshold(D, poses, far=10.0)
