@@ -4,7 +4,9 @@ Poses are ``(n, 3)`` arrays ``(x, y, theta)`` (m, m, rad; REP 103). ATE follows 
 ref est -a``: the estimate is aligned to the reference by the rigid motion (rotation and
 translation, no scale) that minimises the squared position error (Umeyama 1991, in the plane),
 then the RMSE of the position error is reported. RPE follows ``evo_rpe`` with a fixed step
-``delta``: the error of each relative motion over ``delta`` steps, translation part, RMSE.
+``delta``: the error of each relative motion over ``delta`` steps (every overlapping pair, as
+``evo_rpe ... --delta D --delta_unit f --all_pairs``), translation and rotation parts, RMSE.
+``benchmarks/evo_crosscheck.py`` compares both with evo's on the same TUM files.
 """
 
 from __future__ import annotations
