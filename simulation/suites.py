@@ -77,13 +77,14 @@ ROBOTINO_ODOMETRY = OdometryConfig(translation_noise=0.02, rotation_noise=0.02,
                                    rotation_scale=-0.03)
 
 #: the trial run's legs: explore a quadrant's open middle, then drive through the doorway to
-#: the next one (waypoints 0.8 m either side of the doorway's centre) and explore there
+#: the next one (waypoints about 0.5 m either side of the doorway's centre, where the robot fits
+#: at every heading) and explore there
 _TRIAL_STOPS = {"SW": (-4.5, -0.5, -2.8, -0.2), "SE": (0.5, 4.5, -2.8, -0.2),
                 "NE": (0.5, 4.5, 0.2, 2.8), "NW": (-4.5, -0.5, 0.2, 2.8)}
-_TRIAL_DOORS = {("SW", "SE"): ((-0.8, -1.55), (0.8, -1.55)),
-                ("SE", "NE"): ((2.55, -0.8), (2.55, 0.8)),
-                ("NE", "NW"): ((0.8, 1.55), (-0.8, 1.55)),
-                ("NW", "SW"): ((-2.55, 0.8), (-2.55, -0.8))}
+_TRIAL_DOORS = {("SW", "SE"): ((-0.6, -1.55), (0.6, -1.55)),
+                ("SE", "NE"): ((2.55, -0.6), (2.55, 0.6)),
+                ("NE", "NW"): ((0.6, 1.55), (-0.6, 1.55)),
+                ("NW", "SW"): ((-2.55, 0.6), (-2.4, -0.5))}
 
 
 def _trial_legs(n_explore=180, n_transit=70):

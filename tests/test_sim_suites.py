@@ -78,3 +78,50 @@ def test_missing_pybullet_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "pybullet", None)
     with pytest.raises(ImportError, match=r"multipred\[sim\]"):
         WhiskEyeSim(get_arena("sim"), seed=0)
+
+
+def test_trial_suite_laps_through_free_doorways_with_robotino_odometry():
+    from simulation.suites import ROBOTINO_ODOMETRY
+
+    assert suite_sizes("trial") == {"train": 2400, "run": 3000}
+    train, run = SUITES["trial"]
+    assert train == SUITES["sim"][0] and run.odometry == ROBOTINO_ODOMETRY
+    legs = run.batches[0].legs
+    transits = [leg for leg in legs if leg[2]]
+    assert len(transits) == 12 and sum(leg[0] for leg in legs) == run.batches[0].n
+    with WhiskEyeSim(get_arena("sim", None), seed=0) as sim:
+        for _n, _region, waypoints in transits:
+            for x, y in waypoints:
+                for th in np.linspace(-np.pi, np.pi, 16, endpoint=False):
+                    sim.robot.reset(x, y, th)       # raises if a waypoint is not free
+    # both lap directions pass each doorway: revisits from other headings
+    doors = [tuple(leg[2]) for leg in transits]
+    assert any(d[::-1] in doors for d in doors)
+
+
+def test_odometry_scale_error_is_systematic():
+    from simulation.recorder import OdometryConfig
+
+    cfg = OdometryConfig(translation_noise=0.0, rotation_noise=0.0, drift_rate=0.0,
+                         translation_scale=0.1, rotation_scale=0.0)
+    with WhiskEyeSim(get_arena("sim", None), seed=4, odometry=cfg) as sim:
+        ds = sim.record(12, (-2.2, -2.4, 0.4), region=(-4.5, -0.5, -2.8, -0.2))
+    true_len = np.hypot(*np.diff(ds.base_poses[:, :2], axis=0).T).sum()
+    odo_len = np.hypot(*np.diff(ds.odometry[:, :2], axis=0).T).sum()
+    assert true_len > 0.05
+    # per tick the read distance is 1.1 x the true one; sample-to-sample chords shorten both
+    # alike, so the ratio holds to the curvature's second order
+    assert odo_len / true_len == pytest.approx(1.1, rel=0.01)
+    np.testing.assert_allclose(np.diff(ds.odometry[:, 2]) % (2 * np.pi),
+                               np.diff(ds.base_poses[:, 2]) % (2 * np.pi), atol=1e-9)
+
+
+def test_region_schedule_is_followed_and_checked():
+    with WhiskEyeSim(get_arena("sim", None), seed=1) as sim:
+        with pytest.raises(ValueError, match="region_schedule"):
+            sim.record(4, (-2.2, -2.4, 0.4), region_schedule=[(2, (0, 1, 0, 1)), (1, (0, 1, 0, 1))])
+        sim.record(3, (-2.2, -2.4, 0.4),
+                   region_schedule=[(0, (-4.5, -0.5, -2.8, -0.2)),
+                                    (2, (0.5, 4.5, -2.8, -0.2), ((-0.8, -1.55), (0.8, -1.55)))])
+        assert sim.behaviour.region == (0.5, 4.5, -2.8, -0.2)
+        assert sim.behaviour.route or sim.behaviour.mode == "orient"
