@@ -239,3 +239,20 @@ def test_view_cells_store_the_pose_cell_position_where_they_were_made():
     pcs = s.views.cell_pose_cells
     assert pcs.shape == (2, 3) and np.all(np.isfinite(pcs))
     np.testing.assert_allclose(pcs[0], [7, 7, 18])
+
+
+def test_the_cropped_attractor_equals_the_full_computation():
+    rng = np.random.default_rng(8)
+    ke, ki = N.gaussian_kernel(7, 1.0), N.gaussian_kernel(5, 2.0)
+    for centres in ([(1, 14, 35)], [(3, 3, 3), (11, 12, 20)]):   # across the wrap; two packets
+        P = np.zeros((21, 21, 36))
+        for c in centres:
+            for _ in range(40):
+                off = rng.integers(-2, 3, 3)
+                P[tuple((np.array(c) + off) % P.shape)] += rng.random()
+        P /= P.sum()
+        E = N.wrap_convolve(P, ke)
+        A = E - N.wrap_convolve(E, ki)
+        A = np.where(A >= 2e-5, A - 2e-5, 0.0)
+        np.testing.assert_allclose(N.attractor(P, ke, ki, 2e-5), A / A.sum(), rtol=1e-13,
+                                   atol=1e-17)

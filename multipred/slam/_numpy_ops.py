@@ -17,15 +17,17 @@ def gaussian_kernel(width: int, variance: float) -> np.ndarray:
     return w / w.sum()
 
 
-def wrap_convolve(P: np.ndarray, k: np.ndarray) -> np.ndarray:
-    """Convolve ``P`` with the separable kernel ``k x k x k``, wrapping on every axis."""
+def wrap_convolve(P: np.ndarray, k: np.ndarray, wrap=(True, True, True)) -> np.ndarray:
+    """Convolve ``P`` with the separable kernel ``k x k x k``, wrapping on every axis
+    (``wrap[axis]`` False: zeros beyond the ends of that axis instead)."""
     h = k.shape[0] // 2
     out = P
     for axis in range(3):
         n = out.shape[axis]
         pad = [(0, 0)] * 3
         pad[axis] = (h, h)
-        W = np.pad(out, pad, mode="wrap")        # W[i + h] = out[i mod n] along the axis
+        # W[i + h] = out[i mod n] along the axis (or 0 beyond the ends)
+        W = np.pad(out, pad, mode="wrap" if wrap[axis] else "constant")
         acc = np.zeros_like(out)
         for j in range(k.shape[0]):              # tap j reads out[i + j - h]
             idx = [slice(None)] * 3
@@ -35,18 +37,48 @@ def wrap_convolve(P: np.ndarray, k: np.ndarray) -> np.ndarray:
     return out
 
 
+def _support(P, margin):
+    """Per axis, the wrapped indices covering every active cell plus ``margin`` cells either
+    side, or None where that covers the whole axis."""
+    out = []
+    for axis in range(3):
+        n = P.shape[axis]
+        occ = np.flatnonzero(P.any(axis=tuple(a for a in range(3) if a != axis)))
+        if occ.size == 0 or occ.size == n:
+            out.append(None)
+            continue
+        gaps = np.diff(np.concatenate([occ, occ[:1] + n]))   # circular gaps after each cell
+        j = int(np.argmax(gaps))
+        start = int(occ[(j + 1) % occ.size])
+        length = n - int(gaps[j]) + 1                          # the arc from start to occ[j]
+        if length + 2 * margin >= n:
+            out.append(None)
+        else:
+            out.append((start - margin + np.arange(length + 2 * margin)) % n)
+    return out
+
+
 def attractor(P, k_exc, k_inh, global_inhibition):
     """Excite, inhibit, inhibit globally (subtract, clamp at 0), normalise to sum 1.
 
     Returns a new array; if nothing survives the inhibition the input is returned unchanged.
+    Only the box around the active cells (plus both kernels' reach) is computed: outside it
+    every term is zero, so the result is the full computation's to rounding (the convolutions
+    are value for value the same; the normalising sum adds its terms in another grouping).
     """
-    E = wrap_convolve(P, k_exc)
-    A = E - wrap_convolve(E, k_inh)
+    sup = _support(P, k_exc.shape[0] // 2 + k_inh.shape[0] // 2)
+    idx = tuple(np.arange(n) if s is None else s for s, n in zip(sup, P.shape))
+    wrap = tuple(s is None for s in sup)
+    S = P[np.ix_(*idx)]
+    E = wrap_convolve(S, k_exc, wrap)
+    A = E - wrap_convolve(E, k_inh, wrap)
     A = np.where(A >= global_inhibition, A - global_inhibition, 0.0)
     total = A.sum()
     if not total > 0.0:
         return P.copy()
-    return A / total
+    out = np.zeros_like(P)
+    out[np.ix_(*idx)] = A / total
+    return out
 
 
 def _split(shift):
