@@ -74,3 +74,40 @@ def test_threshold_rule_takes_the_quantile_of_far_pairs():
     assert calibrate_threshold(D, poses, rate=0.5) == 4.0
     with pytest.raises(ValueError, match="more than"):
         calibrate_threshold(D, poses, far=10.0)
+
+
+def test_trial_report_over_seeds_gives_intervals_and_target_verdicts(tmp_path):
+    from multipred.experiments.profiles import get_profile
+    from multipred.experiments.trial import trial_graph, write_trial_report
+
+    def row(ate, odo=1.0):
+        return {"slam": {"ate_rmse": ate, "rpe": {"translation_rmse": 0.1, "delta": 10}},
+                "odometry": {"ate_rmse": odo},
+                "loop_closures": {"precision": 0.9, "recall": 0.5, "n": 7, "distance_tol": 0.5,
+                                  "heading_tol": 1.57, "min_gap": 50},
+                "latency_ms": {"median": 1.0, "p95": 2.0}, "n_steps": 100,
+                "view_threshold": 0.2}
+    per_seed = {0: {"odometry": row(1.0), "multipred-both": row(0.4),
+                    "multipred-tactile": row(0.9)},
+                1: {"odometry": row(1.0), "multipred-both": row(0.6),
+                    "multipred-tactile": row(0.8)},
+                2: {"odometry": row(1.0), "multipred-both": row(0.45),
+                    "multipred-tactile": row(1.1)}}
+    m = write_trial_report(tmp_path, per_seed, profile=get_profile("quick"))
+    both = m["rows"]["multipred-both"]["ate_rmse"]
+    assert both["mean"] == pytest.approx(np.mean([0.4, 0.6, 0.45]))
+    lo, hi = both["ci95"]
+    half = 4.302652729911275 * np.std([0.4, 0.6, 0.45], ddof=1) / np.sqrt(3)
+    assert (lo, hi) == pytest.approx((both["mean"] - half, both["mean"] + half))
+    text = (tmp_path / "report.md").read_text()
+    assert "multipred-both: ATE / odometry 0.48" in text and "met in 2 of 3 seeds" in text
+    per_seed[1]["multipred-both"] = row(0.3)
+    write_trial_report(tmp_path, per_seed, profile=get_profile("quick"))
+    assert "met in every seed (target <= 0.5)" in (tmp_path / "report.md").read_text()
+    # the graph: one cached stage per row, rows of absent models left out
+    g = trial_graph(profile=get_profile("quick"), seed=0, models=["multipred"],
+                    root=tmp_path / "stages")
+    names = [s.name for s in g]
+    assert names[:3] == ["data", "preprocess", "train-multipred"]
+    assert "slam-multipred-tactile" in names and "slam-oracle" in names
+    assert "slam-jmvae-zero" not in names and "train-jmvae-zero" not in names

@@ -203,10 +203,11 @@ def write_trial_report(out: Path, per_seed: dict, *, profile: Profile, command=N
         r = rows.get(name)
         if r and r["ate_ratio"]["mean"] is not None:
             vals = [v for v in r["ate_ratio"]["values"] if v is not None]
-            ok = all(v <= want for v in vals)
-            lines.append(f"- {name}: ATE / odometry {_fmt(r['ate_ratio'], 2)} -> "
-                         f"{'met' if ok else 'not met'} in {sum(v <= want for v in vals)} of "
-                         f"{len(vals)} seeds (target <= {want})")
+            k = sum(v <= want for v in vals)
+            verdict = "met in every seed" if k == len(vals) else \
+                f"met in {k} of {len(vals)} seeds"
+            lines.append(f"- {name}: ATE / odometry {_fmt(r['ate_ratio'], 2)}: {verdict} "
+                         f"(target <= {want})")
     lines.append("")
     (out / "report.md").write_text("\n".join(lines) + "\n")
     metrics = {"suite": "trial", "profile": profile.name, "scale": profile.scale,
