@@ -66,7 +66,8 @@ def _online(args, sets, run, settings):
 
     thr = args.threshold
     if thr is None:
-        loc = load(args.model, warm_start=False, amortised=False, max_iter=args.max_iter)
+        # the same inference settings as the run (warm start on), over evenly spaced samples
+        loc = load(args.model, amortised=False, max_iter=args.max_iter)
         idx = S._subsample(len(train), 400)
         Zt = np.stack([loc.step(sample(train, i), raw=True).z for i in idx])
         thr = S.calibrate_threshold(S.correlation_matrix(Zt), train.poses[idx])
