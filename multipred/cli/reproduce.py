@@ -39,6 +39,10 @@ def add_arguments(p):
                    help="override the profile's data scale (fraction of the paper's counts)")
     p.add_argument("--epochs", type=int, default=None,
                    help="override the training epochs of every model")
+    p.add_argument("--rows", nargs="+", default=None, metavar="ROW",
+                   help="with --suite trial: run only these comparison rows (default: all: "
+                        "odometry, multipred-both, multipred-visual, multipred-tactile, "
+                        "jmvae-zero, jmvae-kl, pixels, vita, oracle)")
     p.add_argument("--quiet", action="store_true", help="no progress bars or stage lines")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="run independent stages (seeds x models) at the same time on a Dask "
@@ -63,11 +67,25 @@ def run(args) -> int:
         from multipred.experiments.dask_engine import _distributed
 
         _distributed()  # fail now, in one line naming the extra, not after simulating
+    if args.rows is not None:
+        from multipred.experiments.slam import ROWS
+
+        names = [r[0] for r in ROWS]
+        unknown = [r for r in args.rows if r not in names]
+        if args.suite != "trial" or unknown:
+            raise ValueError(f"--rows needs --suite trial and row names from {names}, got "
+                             f"{args.rows}")
     res = reproduce(args.suite, args.profile, args.out, seed=args.seed, seeds=args.seeds,
                     data=args.data, models=args.models, scale=args.scale, epochs=args.epochs,
                     quiet=args.quiet, workers=args.workers, scheduler=args.scheduler,
+                    rows=args.rows,
                     command=shlex.join(["multipred", *getattr(args, "_argv", ["reproduce"])]))
-    if not args.quiet:
+    if not args.quiet and args.suite == "trial":
+        for name, r in res.metrics["rows"].items():
+            a = r["ate_rmse"]
+            print(f"{name}: ATE {a['mean']:.3f} m (mean of {a['n']} seed(s))")
+        print(f"report: {res.report}")
+    elif not args.quiet:
         if "across_seeds" in res.metrics:
             claims = res.metrics["across_seeds"]["claims"].values()
             words = [c["verdict"] for c in claims if c["verdict"] != "not tested"]

@@ -77,7 +77,7 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
               seed: int = 0, seeds=None, data: str | Path | None = None, models=None,
               scale: float | None = None, epochs: int | None = None,
               quiet: bool = False, command: str | None = None, workers: int | None = None,
-              scheduler: str | None = None) -> RunResult:
+              scheduler: str | None = None, rows=None) -> RunResult:
     """Run the paper's experiments end to end and write ``out/report.md``.
 
     Parameters
@@ -112,6 +112,8 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
     workers : int, optional
         Run the stages on a Dask ``LocalCluster`` of this many processes (needs the ``dask``
         extra); independent stages (seeds x models) run at the same time.
+    rows : list of str, optional
+        With ``suite="trial"``: only these comparison rows (default: all).
     scheduler : str, optional
         Address of an existing Dask scheduler (``tcp://HOST:PORT``) to run the stages on; its
         workers need multipred installed and ``out`` on a shared filesystem.
@@ -145,7 +147,7 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
 
         return reproduce_trial(out, prof, seeds, models, data=data, quiet=quiet,
                                command=command, workers=workers, scheduler=scheduler,
-                               t_start=t_start)
+                               t_start=t_start, rows=rows)
     graph = []
     for s in seeds:
         # absolute paths: a worker of an existing cluster may start in another folder
