@@ -5,8 +5,8 @@ A *view source* turns a recording into what RatSLAM compares: representations wi
 within-run distance matrix (template matching: RatSLAM's pixel templates, ViTa-SLAM's combined
 visual + tactile template). Each source's view threshold is set by one rule from the training
 set, never from the run: the distance below which only :data:`FALSE_MATCH_RATE` of the
-training pairs more than :data:`FAR` metres apart fall. The oracle's threshold is
-:data:`ORACLE_RADIUS`.
+training pairs more than :data:`FAR` metres apart fall. The oracle's views are the true poses
+(:func:`oracle_views`).
 """
 
 from __future__ import annotations
@@ -42,8 +42,13 @@ ROWS = (("odometry", "odometry", None, None),
 FAR = 1.0
 #: fraction of those pairs a view threshold lets match
 FALSE_MATCH_RATE = 0.01
-#: the oracle's views are the true positions; a stored view within this (m) is re-activated
+#: the oracle's views are the true poses as (x, y, w cos theta, w sin theta); a stored view
+#: within ORACLE_RADIUS (Euclidean, m) is re-activated
 ORACLE_RADIUS = 0.25
+#: w (m per rad): 0.25 m of view distance is 0.125 rad (7 degrees) of heading, about the
+#: heading resolution of RatSLAM's image templates (5 px shifts of an 80 px, ~80 degree wide
+#: frame); see docs/slam.md for what other weights measure
+ORACLE_HEADING_WEIGHT = 2.0
 #: loop-closure tolerances: distance (m), heading (rad), steps between first visit and revisit
 TOLERANCES = {"distance_tol": 0.5, "heading_tol": float(np.pi / 2), "min_gap": 50}
 #: RPE step (whisks)
@@ -113,10 +118,13 @@ def template_views(kind, pre, train, run, *, calibration_samples=400):
     return {"views": D, "metric": "precomputed", "threshold": thr}
 
 
-def oracle_views(run):
-    """The true positions as views (the upper bound of any front end)."""
-    return {"views": np.asarray(run.base_poses[:, :2], np.float64), "metric": "euclidean",
-            "threshold": ORACLE_RADIUS}
+def oracle_views(run, *, radius=ORACLE_RADIUS, heading_weight=ORACLE_HEADING_WEIGHT):
+    """The true poses as views (the upper bound of any front end): a view re-activates a
+    stored one within ``radius`` in ``(x, y, w cos theta, w sin theta)``."""
+    P = np.asarray(run.base_poses, np.float64)
+    Z = np.column_stack([P[:, 0], P[:, 1], heading_weight * np.cos(P[:, 2]),
+                         heading_weight * np.sin(P[:, 2])])
+    return {"views": Z, "metric": "euclidean", "threshold": float(radius)}
 
 
 def run_slam(views, odometry, *, metric="correlation", threshold=0.1, settings=None,

@@ -79,6 +79,7 @@ def make_slam_row(folder: Path, paths: dict, *, row: str, profile: Profile, seed
 def trial_graph(*, profile: Profile, seed: int, models, root: Path, data_dir=None,
                 prefix: str = "", progress: bool = True, rows=None) -> list:
     """One seed's trial stages (ids prefixed with ``prefix`` when several seeds share a graph)."""
+    from multipred.experiments import slam as S
     from multipred.experiments.models import make_entry
     from multipred.experiments.stages import files_digest, make_preprocess, make_train
 
@@ -115,7 +116,9 @@ def trial_graph(*, profile: Profile, seed: int, models, root: Path, data_dir=Non
         graph.append(Stage(
             sid(f"slam-{name}"), f"slam-{name}", root, inputs,
             {"row": name, "views": source, "model": model, "condition": condition,
-             "version": TRIAL_VERSION},
+             "version": TRIAL_VERSION} | (
+                {"oracle": [S.ORACLE_RADIUS, S.ORACLE_HEADING_WEIGHT]} if source == "oracle"
+                else {}),
             make_slam_row, {"row": name, "profile": profile, "seed": seed,
                             "figures": name in ("multipred-both", "oracle", "odometry")},
             reads))
