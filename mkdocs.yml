@@ -71,6 +71,7 @@ nav:
       - Senses and scaling: modalities.md
       - The experiment runner: experiments.md
       - Online inference and the runtime: online.md
+      - SLAM: slam.md
       - The paper's protocol: protocol.md
   - Results: results/README.md
   - API reference:
@@ -81,6 +82,7 @@ nav:
       - Baselines: api/baselines.md
       - Online and export: api/online.md
       - Runtime: api/runtime.md
+      - SLAM: api/slam.md
       - Experiments: api/experiments.md
       - Plots: api/plots.md
       - Simulation: api/simulation.md

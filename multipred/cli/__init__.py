@@ -28,6 +28,7 @@ COMMANDS: dict[str, str] = {
     "export": "multipred.cli.export",
     "localise": "multipred.cli.localise",
     "import-bag": "multipred.cli.import_bag",
+    "slam": "multipred.cli.slam",
 }
 
 

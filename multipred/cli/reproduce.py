@@ -19,8 +19,9 @@ DESCRIPTION = (
 
 def add_arguments(p):
     p.add_argument("--suite", choices=SUITES, default="sim",
-                   help="data suite: 'sim' (four quadrants, 6 test sets; view cells and ROC) or "
-                        "'physical' (the elliptical arena, 4 test sets)")
+                   help="data suite: 'sim' (four quadrants, 6 test sets; view cells and ROC), "
+                        "'physical' (the elliptical arena, 4 test sets) or 'trial' (the SLAM "
+                        "comparison on one long run: ATE, RPE, loop closures per front end)")
     p.add_argument("--profile", choices=sorted(PROFILES), default="quick",
                    help="'quick': reduced counts and epochs (minutes); 'paper': the paper's "
                         "settings (200 epochs, full data; hours)")
@@ -39,6 +40,10 @@ def add_arguments(p):
                    help="override the profile's data scale (fraction of the paper's counts)")
     p.add_argument("--epochs", type=int, default=None,
                    help="override the training epochs of every model")
+    p.add_argument("--rows", nargs="+", default=None, metavar="ROW",
+                   help="with --suite trial: run only these comparison rows (default: all: "
+                        "odometry, multipred-both, multipred-visual, multipred-tactile, "
+                        "jmvae-zero, jmvae-kl, pixels, vita, oracle)")
     p.add_argument("--quiet", action="store_true", help="no progress bars or stage lines")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="run independent stages (seeds x models) at the same time on a Dask "
@@ -67,6 +72,14 @@ def run(args) -> int:
         from multipred.experiments.dask_engine import _distributed
 
         _distributed()  # fail now, in one line naming the extra, not after simulating
+    if args.rows is not None:
+        from multipred.experiments.slam import ROWS
+
+        names = [r[0] for r in ROWS]
+        unknown = [r for r in args.rows if r not in names]
+        if args.suite != "trial" or unknown:
+            raise ValueError(f"--rows needs --suite trial and row names from {names}, got "
+                             f"{args.rows}")
     if args.data is not None:
         _check_data(args.data)
     out = check_folder_output(args.out, command="reproduce", inputs=[args.data], owned=_a_run)
@@ -74,13 +87,18 @@ def run(args) -> int:
         res = reproduce(args.suite, args.profile, out, seed=args.seed, seeds=args.seeds,
                         data=args.data, models=args.models, scale=args.scale,
                         epochs=args.epochs, quiet=args.quiet, workers=args.workers,
-                        scheduler=args.scheduler,
+                        scheduler=args.scheduler, rows=args.rows,
                         command=shlex.join(["multipred", *getattr(args, "_argv",
                                                                   ["reproduce"])]))
         if (out / "metrics.json").is_file() and (out / "report.md").is_file():
             write_record(out, "reproduce", ["metrics.json", "report.md"], suite=args.suite,
                          profile=args.profile)
-    if not args.quiet:
+    if not args.quiet and args.suite == "trial":
+        for name, r in res.metrics["rows"].items():
+            a = r["ate_rmse"]
+            print(f"{name}: ATE {a['mean']:.3f} m (mean of {a['n']} seed(s))")
+        print(f"report: {res.report}")
+    elif not args.quiet:
         if "across_seeds" in res.metrics:
             claims = res.metrics["across_seeds"]["claims"].values()
             words = [c["verdict"] for c in claims if c["verdict"] != "not tested"]

@@ -77,14 +77,15 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
               seed: int = 0, seeds=None, data: str | Path | None = None, models=None,
               scale: float | None = None, epochs: int | None = None,
               quiet: bool = False, command: str | None = None, workers: int | None = None,
-              scheduler: str | None = None) -> RunResult:
+              scheduler: str | None = None, rows=None) -> RunResult:
     """Run the paper's experiments end to end and write ``out/report.md``.
 
     Parameters
     ----------
-    suite : {"sim", "physical"}
+    suite : {"sim", "physical", "trial"}
         Which data suite to generate (ignored when ``data`` is given, except for the
         suite-specific analyses: view cells and ROC need the ``sim`` suite's six test sets).
+        ``"trial"`` runs the SLAM comparison instead (:mod:`multipred.experiments.trial`).
     profile : {"quick", "paper"} or Profile
     out : path
         Output folder; stage artefacts go to ``out/stages`` (one seed) or
@@ -111,6 +112,8 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
     workers : int, optional
         Run the stages on a Dask ``LocalCluster`` of this many processes (needs the ``dask``
         extra); independent stages (seeds x models) run at the same time.
+    rows : list of str, optional
+        With ``suite="trial"``: only these comparison rows (default: all).
     scheduler : str, optional
         Address of an existing Dask scheduler (``tcp://HOST:PORT``) to run the stages on; its
         workers need multipred installed and ``out`` on a shared filesystem.
@@ -139,6 +142,12 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
     single = len(seeds) == 1
     folders = {s: out if single else out / f"seed-{s}" for s in seeds}
 
+    if suite == "trial":
+        from multipred.experiments.trial import reproduce_trial
+
+        return reproduce_trial(out, prof, seeds, models, data=data, quiet=quiet,
+                               command=command, workers=workers, scheduler=scheduler,
+                               t_start=t_start, rows=rows)
     graph = []
     for s in seeds:
         # absolute paths: a worker of an existing cluster may start in another folder
