@@ -84,9 +84,12 @@ def _online(args, sets, run, settings):
 def run(args) -> int:
     from pathlib import Path
 
+    from multipred._record import write_record
+    from multipred.cli._output import check_folder_output, writing
     from multipred.data import Preprocessor, read_sets
     from multipred.experiments import slam as S
 
+    out = check_folder_output(args.out, command="slam", inputs=[args.data, args.model])
     if args.views == "model" and args.model is None:
         raise ValueError("--views model needs --model (a trained-model folder or an exported "
                          ".npz)")
@@ -136,8 +139,11 @@ def run(args) -> int:
     arena = run.meta.get("arena") if isinstance(run.meta, dict) else None
     if isinstance(arena, dict) and "bounds" in arena:
         bounds = tuple(arena["bounds"])
-    S.write_outputs(args.out, run.times, run.base_poses, run.odometry, res, metrics,
-                    figures=not args.no_figures, bounds=bounds, extra=extra)
+    with writing(out):
+        files = S.write_outputs(out, run.times, run.base_poses, run.odometry, res, metrics,
+                                figures=not args.no_figures, bounds=bounds, extra=extra)
+        write_record(out, "slam", [Path(f).name for f in files], views=args.views,
+                     model=model, condition=args.condition)
     m = metrics
     print(f"{name}: {m['n_steps']} whisks, views {args.views}"
           f"{'' if model is None else ' (' + model + ', ' + args.condition + ')'}, view "
@@ -152,5 +158,5 @@ def run(args) -> int:
           f"(within {lc['distance_tol']} m and {lc['heading_tol']:.2f} rad, revisits >= "
           f"{lc['min_gap']} whisks later); latency ({latency_of}) median "
           f"{m['latency_ms']['median']:.2f} ms, p95 {m['latency_ms']['p95']:.2f} ms")
-    print(f"  -> {args.out}/")
+    print(f"  -> {out}/")
     return 0

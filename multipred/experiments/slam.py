@@ -11,12 +11,13 @@ training pairs more than :data:`FAR` metres apart fall. The oracle's views are t
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
+from multipred._io import atomic_write
+from multipred._record import write_json
 from multipred.analysis.trajectory import (
     aligned,
     ate_errors,
@@ -182,6 +183,14 @@ def slam_metrics(run, truth, odometry, *, rpe_delta=RPE_DELTA, tolerances=None) 
             "n_view_cells": int(run["n_view_cells"])}
 
 
+def _save(fig, path) -> None:
+    """Write a figure atomically (temporary file + rename) and close it."""
+    import matplotlib.pyplot as plt
+
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    plt.close(fig)
+
+
 def write_outputs(out, times, truth, odometry, run, metrics, *, figures=True, bounds=None,
                   extra=None) -> list:
     """``truth.tum``, ``odometry.tum``, ``slam.tum``, ``metrics.json`` and (optionally) the
@@ -193,8 +202,7 @@ def write_outputs(out, times, truth, odometry, run, metrics, *, figures=True, bo
                write_tum(out / "slam.tum", times, run["trajectory"])]
     doc = dict(metrics)
     doc.update(extra or {})
-    (out / "metrics.json").write_text(json.dumps(doc, indent=1))
-    written.append(out / "metrics.json")
+    written.append(write_json(out / "metrics.json", doc))
     if figures:
         from multipred.plots.slam_plots import (
             plot_ate_along,
@@ -205,11 +213,11 @@ def write_outputs(out, times, truth, odometry, run, metrics, *, figures=True, bo
         traj = run["trajectory"]
         fig = plot_trajectories({"ground truth": truth, "odometry": aligned(odometry, truth),
                                  "SLAM": aligned(traj, truth)}, bounds=bounds)
-        fig.savefig(out / "trajectories.png", dpi=120)
+        _save(fig, out / "trajectories.png")
         fig = plot_experience_map(run["map_poses"], run["map_links"], run["map_closures"])
-        fig.savefig(out / "experience_map.png", dpi=120)
+        _save(fig, out / "experience_map.png")
         fig = plot_ate_along({"odometry": ate_errors(odometry, truth),
                               "SLAM": ate_errors(traj, truth)}, times=times)
-        fig.savefig(out / "ate.png", dpi=120)
+        _save(fig, out / "ate.png")
         written += [out / "trajectories.png", out / "experience_map.png", out / "ate.png"]
     return written
