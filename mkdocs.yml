@@ -7,6 +7,7 @@ strict: true
 # the committed reports are reached from the results page, not from the navigation
 not_in_nav: |
   /results/**/report.md
+  /results/*/README.md
 
 theme:
   name: material
