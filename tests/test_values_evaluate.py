@@ -1,0 +1,188 @@
+"""``evaluate_model``'s numbers against direct calls of the analysis functions.
+
+A tiny stand-in model whose representation and reconstruction depend on which modalities are
+present (so drop-out visibly changes every number), three short simulated-suite sets whose paths
+retrace each other (so the ROC between sets 2 and 3 exists), and every reported number recomputed
+here from ``rsa``, ``rsa_readings``, ``per_sample_mse``, ``place_recognition_roc`` and
+``ViewCellMemory``.
+"""
+
+import numpy as np
+import pytest
+
+from multipred.analysis import (
+    ViewCellMemory,
+    per_sample_mse,
+    place_recognition_roc,
+    pose_rdm,
+    representation_rdm,
+    rsa,
+)
+from multipred.analysis.rsa_readings import rsa_readings
+from multipred.experiments.evaluate import condition_inputs, evaluate_model
+from multipred.experiments.models import _Entry, correlation_distances
+from multipred.experiments.profiles import CONDITIONS, Profile
+
+DIMS = {"visual": 8, "tactile": 5}
+ALPHA = 0.05
+PROFILE = Profile(name="tiny", scale=0.01, modalities={"visual": [4], "tactile": [3]}, latent=6,
+                  rsa_alpha=ALPHA, pose_threshold=0.25, n_thresholds=40)
+RNG = np.random.default_rng(0)
+A = {m: RNG.normal(size=(d, 6)) for m, d in DIMS.items()}
+B = {m: RNG.normal(size=(6, d)) for m, d in DIMS.items()}
+
+
+class Toy(_Entry):
+    """Representation: tanh of the summed projections of the present modalities."""
+
+    name = "toy"
+    generative = True
+
+    def represent(self, inputs, tag=""):
+        h = sum(np.asarray(inputs[m], np.float64) @ A[m] for m in sorted(inputs))
+        return np.tanh(h + 0.3 * len(inputs))
+
+    def reconstruct(self, inputs, z=None):
+        z = self.represent(inputs) if z is None else z
+        return {m: 0.5 * z @ B[m] for m in DIMS}
+
+
+class DistancesOnly(Toy):
+    """A model that gives distances and no representation (like the template matcher)."""
+
+    generative = False
+
+    def represent(self, inputs, tag=""):
+        return None
+
+    def distances(self, query, reference, tags=("", "")):
+        return correlation_distances(Toy.represent(self, query), Toy.represent(self, reference))
+
+
+def _sets():
+    """Three sets along one closed path: set 3 retraces set 2 with small offsets."""
+    rng = np.random.default_rng(1)
+    n = 14
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    path = np.c_[np.cos(t), np.sin(t), np.arctan2(np.cos(t), -np.sin(t))]
+    poses = {"test1": path + [2.0, 0, 0],
+             "test2": path.copy(),
+             "test3": path + np.c_[rng.normal(0, 0.03, (n, 2)), np.zeros(n)]}
+    poses["test3"][::4, :2] += 0.6  # some far candidates: a ROC with True and False matches
+    poses["test3"][1::4, 0] += 0.22  # true at the profile's pose threshold 0.25, not at 0.2
+    maps = {m: rng.normal(size=(4, d)) for m, d in DIMS.items()}  # the world's look and feel
+    tests = {}
+    for s, p in poses.items():
+        h = np.c_[p[:, :2], np.cos(p[:, 2]), np.sin(p[:, 2])]
+        tests[s] = {m: (np.tanh(h @ maps[m]) + 0.05 * rng.normal(size=(n, d)))
+                    .astype(np.float32) for m, d in DIMS.items()}
+    return tests, poses
+
+
+@pytest.fixture(scope="module")
+def evaluated():
+    tests, poses = _sets()
+    entry = Toy(PROFILE, 0, (1, 1, 1))
+    metrics, arrays = evaluate_model(entry, tests, poses, PROFILE, "sim")
+    return entry, tests, poses, metrics, arrays
+
+
+def test_rsa_per_set_and_pooled_are_the_analysis_functions(evaluated):
+    entry, tests, poses, metrics, arrays = evaluated
+    for cond in CONDITIONS:
+        pairs, zs = [], []
+        for s in tests:
+            z = entry.represent(condition_inputs(tests[s], cond))
+            np.testing.assert_allclose(arrays[f"z/{s}/{cond}"], z, rtol=1e-6, atol=1e-6)
+            d, p = representation_rdm(z.astype(np.float32)), pose_rdm(poses[s])
+            res = rsa(d, p, alpha=ALPHA, n_boot=0)
+            got = metrics["rsa"][cond]["sets"][s]
+            assert got["mean_rho"] == pytest.approx(res.mean_rho, abs=1e-12)
+            assert got["fraction_significant"] == pytest.approx(res.fraction_significant)
+            assert got["n"] == len(tests[s]["visual"])
+            np.testing.assert_allclose(arrays[f"rho/{s}/{cond}"], res.rho, atol=1e-12)
+            pairs.append((d, p))
+            zs.append(z.astype(np.float32))
+        joint = (representation_rdm(np.concatenate(zs)),
+                 pose_rdm(np.concatenate([poses[s] for s in tests])))
+        want = rsa_readings(pairs, joint, alpha=ALPHA)
+        for reading, numbers in want.items():
+            for k, v in numbers.items():
+                assert metrics["rsa"][cond][reading][k] == pytest.approx(v, abs=1e-12), \
+                    (cond, reading, k)
+    # drop-out changes the numbers (so a condition that ignored the drop-out would show)
+    rho = {c: metrics["rsa"][c]["sets"]["test2"]["mean_rho"] for c in CONDITIONS}
+    assert len({round(v, 6) for v in rho.values()}) == 3
+
+
+def test_reconstruction_mse_is_per_sample_mse_of_the_condition(evaluated):
+    entry, tests, poses, metrics, arrays = evaluated
+    for cond in CONDITIONS:
+        for m in DIMS:
+            errs = []
+            for s in tests:
+                rec = entry.reconstruct(condition_inputs(tests[s], cond))
+                e = per_sample_mse(tests[s][m], rec[m], name=m)
+                np.testing.assert_allclose(arrays[f"mse/{s}/{cond}/{m}"], e, rtol=1e-5)
+                errs.append(e)
+            got = metrics["reconstruction"][cond][m]
+            assert got["mean_mse"] == pytest.approx(np.concatenate(errs).mean(), rel=1e-5)
+            assert got["median_mse"] == pytest.approx(np.median(np.concatenate(errs)), rel=1e-5)
+    v = {c: metrics["reconstruction"][c]["visual"]["mean_mse"] for c in CONDITIONS}
+    assert len({round(x, 6) for x in v.values()}) == 3
+
+
+def test_roc_between_sets_2_and_3_is_computed_and_right(evaluated):
+    entry, tests, poses, metrics, arrays = evaluated
+    assert metrics["roc_2_3"] is not None and "roc_2_3_skipped" not in metrics
+    d23 = correlation_distances(entry.represent(tests["test2"]), entry.represent(tests["test3"]))
+    roc = place_recognition_roc(d23, poses["test2"], None, poses["test3"], metric="precomputed",
+                                pose_threshold=0.25, thresholds=np.linspace(0.001, 1, 40))
+    for k, v in roc.summary().items():
+        got = metrics["roc_2_3"][k]
+        assert (got is None and not np.isfinite(v)) or got == pytest.approx(v, abs=1e-5), k
+    assert 0 < roc.summary()["tp"] < 14 and roc.summary()["fp"] + roc.summary()["tn"] > 0
+    np.testing.assert_array_equal(arrays["roc/tp"], roc.tp)
+    np.testing.assert_array_equal(arrays["roc/candidate"], roc.candidate)
+
+
+def test_viewcells_run_at_the_rocs_best_threshold(evaluated):
+    entry, tests, poses, metrics, arrays = evaluated
+    best = metrics["roc_2_3"]["best_threshold"]
+    vc = metrics["viewcells"]
+    assert vc["threshold_source"] == "roc" and vc["threshold"] == pytest.approx(best)
+    z = np.concatenate([arrays[f"z/{s}/both"] for s in tests])
+    res = ViewCellMemory(threshold=best, metric="correlation", pose_threshold=0.25).run(
+        z, np.concatenate([poses[s] for s in tests]))
+    assert vc["n_cells"] == res.n_cells
+    assert vc["n_relocalisations"] == int(np.count_nonzero(res.is_relocalisation))
+    assert vc["loop_closure_quality"] == pytest.approx(res.loop_closure_quality())
+    closures = res.cross_set_relocalisations([0, 14, 28])
+    names = list(tests)
+    assert vc["closures"] == {f"{names[a]}->{names[b]}": int(closures[a, b]) for a in range(3)
+                              for b in range(3) if a != b and closures[a, b]}
+    assert vc["within_set"] == {names[a]: int(closures[a, a]) for a in range(3)}
+    np.testing.assert_array_equal(arrays["viewcell/cell"], res.cell)
+
+
+def test_a_distances_only_model_gets_the_same_rsa_and_roc(evaluated):
+    _entry, tests, poses, metrics, _arrays = evaluated
+    other, _ = evaluate_model(DistancesOnly(PROFILE, 0, (1, 1, 1)), tests, poses, PROFILE, "sim")
+    assert other["reconstruction"] == {}
+    for cond in CONDITIONS:
+        for s in tests:
+            assert other["rsa"][cond]["sets"][s]["mean_rho"] == pytest.approx(
+                metrics["rsa"][cond]["sets"][s]["mean_rho"], abs=1e-5)
+        assert other["rsa"][cond]["all_sets"]["mean_rho"] == pytest.approx(
+            metrics["rsa"][cond]["all_sets"]["mean_rho"], abs=1e-5)
+    assert other["roc_2_3"]["auc"] == pytest.approx(metrics["roc_2_3"]["auc"], abs=1e-6)
+    assert other["viewcells"]["n_cells"] == metrics["viewcells"]["n_cells"]
+
+
+def test_physical_suite_has_no_place_recognition_and_a_fixed_threshold_is_used():
+    tests, poses = _sets()
+    m, _ = evaluate_model(Toy(PROFILE, 0, (1, 1, 1)), tests, poses, PROFILE, "physical")
+    assert "roc_2_3" not in m and "viewcells" not in m
+    fixed = Profile(**{**PROFILE.to_dict(), "models": ("toy",), "viewcell_threshold": 0.4})
+    m, _ = evaluate_model(Toy(fixed, 0, (1, 1, 1)), tests, poses, fixed, "sim")
+    assert m["viewcells"]["threshold"] == 0.4 and m["viewcells"]["threshold_source"] == "profile"
