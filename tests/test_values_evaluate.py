@@ -116,7 +116,7 @@ def test_rsa_per_set_and_pooled_are_the_analysis_functions(evaluated):
 
 
 def test_reconstruction_mse_is_per_sample_mse_of_the_condition(evaluated):
-    entry, tests, poses, metrics, arrays = evaluated
+    entry, tests, _poses, metrics, arrays = evaluated
     for cond in CONDITIONS:
         for m in DIMS:
             errs = []
@@ -147,7 +147,7 @@ def test_roc_between_sets_2_and_3_is_computed_and_right(evaluated):
 
 
 def test_viewcells_run_at_the_rocs_best_threshold(evaluated):
-    entry, tests, poses, metrics, arrays = evaluated
+    _entry, tests, poses, metrics, arrays = evaluated
     best = metrics["roc_2_3"]["best_threshold"]
     vc = metrics["viewcells"]
     assert vc["threshold_source"] == "roc" and vc["threshold"] == pytest.approx(best)
