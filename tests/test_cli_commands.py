@@ -1,11 +1,14 @@
 """Every ``multipred`` command run once on a tiny simulated suite, its printed and written numbers
 checked against the library called directly.
 
-One small sim suite (scale 0.01: 24 training samples, 6 test sets of 4) serves ``simulate``,
-``train`` (each model, one epoch), ``evaluate`` (a trained model and both controls), ``export``
-and ``localise``. ``reproduce --suite physical`` runs at scale 0.05 (63 training samples, 4 test
-sets of 3 or 4), in-process and once more on a ``dask scheduler`` with one ``dask worker``
-started here on 127.0.0.1. ``demo`` and ``combine`` have their own tests (test_pcn_demo.py,
+``simulate`` writes the sim suite at scale 0.01 (24 training samples, 6 test sets of 4). A
+small suite written here (30 training samples, 3 test sets of 8, images of 6 x 16 pixels, so the
+quick profile's layers stay cheap) serves ``train`` (each model, one epoch), ``evaluate`` (the
+trained models and both controls), ``export`` and ``localise``. ``reproduce --suite physical``
+runs at scale 0.1 (the smallest whose test sets of 7 samples leave their first pose) with the
+random and template controls (MultiPredNet's run end to end is test_experiments_e2e.py's); on a ``dask scheduler`` with one ``dask worker`` started
+here on 127.0.0.1, ``reproduce --scheduler`` reads that run's data and must give the same numbers
+for the random control. ``demo`` and ``combine`` have their own tests (test_pcn_demo.py,
 test_experiments_dask.py).
 """
 
@@ -43,16 +46,16 @@ def _cli(*args):
 
 
 @pytest.fixture(scope="module")
-def data(tmp_path_factory):
+def simulated(tmp_path_factory):
     out = tmp_path_factory.mktemp("suite")
-    code, text = _cli("simulate", "--suite", "sim", "--scale", SCALE, "--seed", "2", "--out", out,
-                      "--no-progress", "--no-diagnostics")
+    code, text = _cli("simulate", "--suite", "sim", "--scale", "0.01", "--seed", "2", "--out",
+                      out, "--no-progress", "--no-diagnostics")
     assert code == 0
     return out, text
 
 
-def test_simulate_prints_what_it_wrote(data):
-    out, text = data
+def test_simulate_prints_what_it_wrote(simulated):
+    out, text = simulated
     sets = read_sets(out)
     assert list(sets) == ["train"] + [f"test{i}" for i in range(1, 7)]
     total = sum(len(d) for d in sets.values())
@@ -65,6 +68,37 @@ def test_simulate_prints_what_it_wrote(data):
         assert cells[2] == f"{ds.contacts.any(axis=1).mean():.0%}"
         assert cells[3] == f"{lo[0]:.2f}..{hi[0]:.2f}" and cells[4] == f"{lo[1]:.2f}..{hi[1]:.2f}"
         assert cells[-1] == f"{name}.npz"
+
+
+SHAPE = (6, 16, 3)  # small images keep the quick profile's layers cheap
+N_TEST = 8
+
+
+def _set(poses, rng, look):
+    """Images and whisker values that follow the pose (the same ``look`` in every set)."""
+    h = np.c_[poses[:, :2], np.cos(poses[:, 2]), np.sin(poses[:, 2])]
+    img = np.clip(128 + 60 * np.tanh(h @ look[0]) + rng.normal(0, 8, (len(h), look[0].shape[1])),
+                  0, 255).astype(np.uint8).reshape(len(h), *SHAPE)
+    tac = np.tanh(h @ look[1]) + 0.05 * rng.normal(size=(len(h), 72))
+    return Dataset(img, tac, poses)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    """A small suite written by hand: a training walk and three test sets on one loop, set 3
+    retracing set 2 (so the ROC between them and re-localisations exist)."""
+    out = tmp_path_factory.mktemp("data")
+    rng = np.random.default_rng(7)
+    look = (rng.normal(size=(4, int(np.prod(SHAPE)))), rng.normal(size=(4, 72)))
+    t = np.linspace(0, 2 * np.pi, N_TEST, endpoint=False)
+    loop = np.c_[np.cos(t), np.sin(t), t + np.pi / 2]
+    _set(np.c_[rng.uniform(-1.2, 1.2, (30, 2)), rng.uniform(-3, 3, 30)], rng, look).save(
+        out / "train.npz")
+    _set(loop + [1.5, 0, 0], rng, look).save(out / "test1.npz")
+    _set(loop, rng, look).save(out / "test2.npz")
+    _set(loop + np.c_[rng.normal(0, 0.03, (N_TEST, 2)), np.zeros(N_TEST)], rng, look).save(
+        out / "test3.npz")
+    return out
 
 
 def _printed_table(text):
@@ -89,14 +123,14 @@ def _check_evaluation(text, got, want):
                             round(100 * pooled["fraction_significant"], 1))
         sets = got["rsa"][c]["sets"]
         n = sum(s["n"] for s in sets.values())
-        assert pooled["n"] == n == 24
+        assert pooled["n"] == n == 3 * N_TEST
         assert pooled["mean_rho"] == pytest.approx(
             sum(s["mean_rho"] * s["n"] for s in sets.values()) / n, abs=1e-9)
 
 
 @pytest.fixture(scope="module")
 def trained(data, tmp_path_factory):
-    out, _ = data
+    out = data
     folders = {}
     for model in ("multipred", "jmvae-zero", "jmvae-kl"):
         folder = tmp_path_factory.mktemp(model)
@@ -111,13 +145,13 @@ def trained(data, tmp_path_factory):
 def test_train_saves_the_model_the_library_trains(data, trained, model, tmp_path):
     from multipred.experiments.single import load_trained, train_model
 
-    out, _ = data
+    out = data
     lib = train_model(model, out, tmp_path / "lib", seed=3, epochs=1, resume=False)
     cli_entry, cli_pre = load_trained(trained[model])
     lib_entry, lib_pre = load_trained(lib)
     assert cli_pre.to_dict() == lib_pre.to_dict()
     info = json.loads((trained[model] / "entry.json").read_text())
-    assert info["model"] == model and info["seed"] == 3 and info["n_train"] == 24
+    assert info["model"] == model and info["seed"] == 3 and info["n_train"] == 30
     assert info["profile"]["pcn" if model == "multipred" else "jmvae"]["epochs"] == 1
     x = cli_pre.transform(Dataset.load(out / "test2.npz"))
     for sub in (x, {"tactile": x["tactile"]}):
@@ -128,10 +162,10 @@ def test_train_saves_the_model_the_library_trains(data, trained, model, tmp_path
 def test_evaluate_a_trained_model(data, trained, model, tmp_path):
     from multipred.experiments.single import evaluate_folder
 
-    out, _ = data
+    out = data
     js = tmp_path / "m.json"
     code, text = _cli("evaluate", "--model-dir", trained[model], "--data", out, "--out", js)
-    assert code == 0 and text.startswith(f"{model} on test1 (4), test2 (4)")
+    assert code == 0 and text.startswith(f"{model} on test1 (8), test2 (8), test3 (8)")
     got = json.loads(js.read_text())
     _check_evaluation(text, got, evaluate_folder(trained[model], out))
     assert set(got["reconstruction"]) == set(CONDITIONS)
@@ -141,11 +175,16 @@ def test_evaluate_a_trained_model(data, trained, model, tmp_path):
 def test_evaluate_a_control(data, control, tmp_path):
     from multipred.experiments.single import evaluate_folder
 
-    out, _ = data
+    out = data
+    if control == "templates":  # template matching needs images of at least 22 x 40 pixels
+        out = tmp_path / "big"
+        for name, ds in read_sets(data).items():
+            big = np.repeat(np.repeat(ds.visual, 4, axis=1), 4, axis=2)
+            Dataset(big, ds.tactile, ds.poses).save(out / f"{name}.npz")
     js = tmp_path / "m.json"
     code, text = _cli("evaluate", "--control", control, "--data", out, "--out", js,
                       "--seed", "5")
-    assert code == 0 and text.startswith(f"{control} on test1 (4)")
+    assert code == 0 and text.startswith(f"{control} on test1 (8)")
     got = json.loads(js.read_text())
     _check_evaluation(text, got, evaluate_folder(None, out, model=control, seed=5))
     assert got["reconstruction"] == {}
@@ -160,7 +199,7 @@ def test_export_and_localise_match_the_runtime(data, trained, tmp_path):
     from multipred.pcn import MultiPredNet
     from multipred.runtime import load, read_spec
 
-    out, _ = data
+    out = data
     f = tmp_path / "robot.npz"
     code, text = _cli("export", trained["multipred"], "--out", f, "--dtype", "float32")
     assert code == 0 and f"-> {f}" in text and "float32" in text
@@ -178,12 +217,12 @@ def test_export_and_localise_match_the_runtime(data, trained, tmp_path):
                       "--max-iter", "15", "--no-amortised", "--no-progress")
     assert code == 0
     sets = read_sets(out)
-    names = [f"test{i}" for i in range(1, 7)]
+    names = ["test1", "test2", "test3"]
     loc = load(f, threshold=0.3, max_iter=15, amortised=False)
     x = {m: np.concatenate([pre.transform(sets[s])[m] for s in names]) for m in net.modalities}
     steps = replay(loc, x, np.concatenate([sets[s].poses for s in names]))
     res = loc.result()
-    assert f"24 samples from {', '.join(names)}" in text
+    assert f"{3 * N_TEST} samples from {', '.join(names)}" in text
     assert f"updates per sample median {np.median([r.n_iter for r in steps]):.0f}, max " \
            f"{max(r.n_iter for r in steps)}" in text
     assert f"view cells: {res.n_cells}; re-localisations: {res.relocalisations.size}" in text
@@ -193,8 +232,8 @@ def test_export_and_localise_match_the_runtime(data, trained, tmp_path):
 
 
 # ---------------------------------------------------------------------- reproduce
-REPRODUCE = ("reproduce", "--suite", "physical", "--profile", "quick", "--scale", "0.05",
-             "--epochs", "1", "--models", "multipred", "random", "--quiet", "--seed", "4")
+REPRODUCE = ("reproduce", "--suite", "physical", "--profile", "quick", "--scale", "0.1",
+             "--epochs", "1", "--quiet", "--seed", "4")
 
 
 def _numbers(x, skip=("stages", "total_seconds", "run")):
@@ -208,7 +247,7 @@ def _numbers(x, skip=("stages", "total_seconds", "run")):
 @pytest.fixture(scope="module")
 def physical(tmp_path_factory):
     out = tmp_path_factory.mktemp("physical")
-    code, _ = _cli(*REPRODUCE, "--out", out)
+    code, _ = _cli(*REPRODUCE, "--models", "random", "templates", "--out", out)
     assert code == 0
     return out
 
@@ -219,22 +258,27 @@ def test_reproduce_physical_numbers_are_the_analysis_of_its_arrays(physical):
     run = RunResults(physical)
     m = json.loads((physical / "metrics.json").read_text())
     assert m["run"]["suite"] == "physical" and m["test_sets"] == [f"test{i}" for i in range(1, 5)]
-    assert m["settings"]["scale"] == 0.05 and m["settings"]["pcn"]["epochs"] == 1
-    for name in ("multipred", "random"):
+    assert m["settings"]["scale"] == 0.1 and m["settings"]["pcn"]["epochs"] == 1
+    assert m["data"]["sizes"] == {n: len(ds) for n, ds in run.sets.items()}
+    assert all(m["data"]["sizes"][s] == 7 for s in m["test_sets"])
+    for name in ("random", "templates"):
         arrays = run.arrays(name)
         mm = m["models"][name]
         assert "roc_2_3" not in mm and "viewcells" not in mm
         for c in CONDITIONS:
             for s in m["test_sets"]:
-                z = arrays[f"z/{s}/{c}"]
-                res = rsa(representation_rdm(z), pose_rdm(run.sets[s].poses),
-                          alpha=m["settings"]["rsa_alpha"], n_boot=0)
+                d = representation_rdm(arrays[f"z/{s}/{c}"]) if name == "random" \
+                    else arrays[f"rdm/{s}/{c}"]  # the template matcher gives distances only
+                res = rsa(d, pose_rdm(run.sets[s].poses), alpha=m["settings"]["rsa_alpha"],
+                          n_boot=0)
                 assert mm["rsa"][c]["sets"][s]["mean_rho"] == pytest.approx(res.mean_rho,
                                                                              abs=1e-6)
     report = (physical / "report.md").read_text()
-    rho = m["models"]["multipred"]["rsa"]["tactile"]["pooled"]["mean_rho"]
-    row = next(line for line in report.splitlines() if line.startswith("| touch only | MultiPredNet |"))
-    assert row.split("|")[3].strip() == f"{rho:.3f}"
+    for name, label in (("random", "Random"), ("templates", "Templates")):
+        rho = m["models"][name]["rsa"]["tactile"]["pooled"]["mean_rho"]
+        row = next(line for line in report.splitlines()
+                   if line.startswith(f"| touch only | {label} |"))
+        assert row.split("|")[3].strip() == f"{rho:.3f}"
 
 
 @pytest.fixture
@@ -279,10 +323,14 @@ def cluster(tmp_path):
 
 
 def test_reproduce_on_a_scheduler_gives_the_in_process_numbers(physical, cluster, tmp_path):
+    data = next((physical / "stages").glob("data-*"))
     out = tmp_path / "on-cluster"
-    code, _ = _cli(*REPRODUCE, "--out", out, "--scheduler", cluster)
+    code, _ = _cli(*REPRODUCE, "--models", "random", "--data", data, "--out", out,
+                   "--scheduler", cluster)
     assert code == 0
     got = json.loads((out / "metrics.json").read_text())
     ref = json.loads((physical / "metrics.json").read_text())
-    assert _numbers(got) == _numbers(ref)
+    assert got["data"]["sizes"] == ref["data"]["sizes"]
+    assert _numbers(got["models"]["random"]) == _numbers(ref["models"]["random"])
+    assert got["stages"]["eval-random"]["reused"] is False
     assert re.search(r"--scheduler tcp://127\.0\.0\.1:\d+", got["run"]["command"])
