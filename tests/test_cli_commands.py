@@ -34,6 +34,7 @@ from multipred.data import Dataset, Preprocessor, read_sets
 from multipred.experiments.profiles import CONDITIONS
 
 ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.slow  # end to end: in the default suite, not in the no-JIT one
 SCALE = "0.01"
 
 
