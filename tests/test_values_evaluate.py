@@ -7,6 +7,8 @@ here from ``rsa``, ``rsa_readings``, ``per_sample_mse``, ``place_recognition_roc
 ``ViewCellMemory``.
 """
 
+import json
+
 import numpy as np
 import pytest
 
@@ -14,12 +16,18 @@ from multipred.analysis import (
     ViewCellMemory,
     per_sample_mse,
     place_recognition_roc,
+    pose_distance,
     pose_rdm,
     representation_rdm,
     rsa,
 )
 from multipred.analysis.rsa_readings import rsa_readings
-from multipred.experiments.evaluate import condition_inputs, evaluate_model
+from multipred.experiments.evaluate import (
+    ROC_FIELDS,
+    VIEWCELL_FIELDS,
+    condition_inputs,
+    evaluate_model,
+)
 from multipred.experiments.models import _Entry, correlation_distances
 from multipred.experiments.profiles import CONDITIONS, Profile
 
@@ -38,13 +46,32 @@ class Toy(_Entry):
     name = "toy"
     generative = True
 
+    def __init__(self, *args):
+        super().__init__(*args)
+        self.tags = []  # the data-set tags every call was given (models cache by them)
+
     def represent(self, inputs, tag=""):
-        h = sum(np.asarray(inputs[m], np.float64) @ A[m] for m in sorted(inputs))
-        return np.tanh(h + 0.3 * len(inputs))
+        self.tags.append(tag)
+        return _toy_z(inputs)
 
     def reconstruct(self, inputs, z=None):
         z = self.represent(inputs) if z is None else z
         return {m: 0.5 * z @ B[m] for m in DIMS}
+
+
+def _toy_z(inputs):
+    h = sum(np.asarray(inputs[m], np.float64) @ A[m] for m in sorted(inputs))
+    return np.tanh(h + 0.3 * len(inputs))
+
+
+class ToyMany(Toy):
+    """The same model inferring every set under every condition in one call."""
+
+    def represent(self, inputs, tag=""):
+        raise AssertionError("a model with represent_many is asked through it")
+
+    def represent_many(self, batches):
+        return {key: _toy_z(x) for key, x in batches.items()}
 
 
 class DistancesOnly(Toy):
@@ -56,7 +83,8 @@ class DistancesOnly(Toy):
         return None
 
     def distances(self, query, reference, tags=("", "")):
-        return correlation_distances(Toy.represent(self, query), Toy.represent(self, reference))
+        self.tags.append(tags)
+        return correlation_distances(_toy_z(query), _toy_z(reference))
 
 
 def _sets():
@@ -79,7 +107,7 @@ def _sets():
     return tests, poses
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture  # per test: each test's calls are its own (mutation testing maps them)
 def evaluated():
     tests, poses = _sets()
     entry = Toy(PROFILE, 0, (1, 1, 1))
@@ -92,10 +120,13 @@ def test_rsa_per_set_and_pooled_are_the_analysis_functions(evaluated):
     for cond in CONDITIONS:
         pairs, zs = [], []
         for s in tests:
-            z = entry.represent(condition_inputs(tests[s], cond))
+            z = _toy_z(condition_inputs(tests[s], cond))
             np.testing.assert_allclose(arrays[f"z/{s}/{cond}"], z, rtol=1e-6, atol=1e-6)
             d, p = representation_rdm(z.astype(np.float32)), pose_rdm(poses[s])
+            assert arrays[f"z/{s}/{cond}"].dtype == arrays[f"rdm/{s}/{cond}"].dtype == np.float32
+            np.testing.assert_allclose(arrays[f"rdm/{s}/{cond}"], d, atol=1e-6)
             res = rsa(d, p, alpha=ALPHA, n_boot=0)
+            np.testing.assert_allclose(arrays[f"p/{s}/{cond}"], res.p, rtol=1e-9)
             got = metrics["rsa"][cond]["sets"][s]
             assert got["mean_rho"] == pytest.approx(res.mean_rho, abs=1e-12)
             assert got["fraction_significant"] == pytest.approx(res.fraction_significant)
@@ -113,6 +144,13 @@ def test_rsa_per_set_and_pooled_are_the_analysis_functions(evaluated):
     # drop-out changes the numbers (so a condition that ignored the drop-out would show)
     rho = {c: metrics["rsa"][c]["sets"]["test2"]["mean_rho"] for c in CONDITIONS}
     assert len({round(v, 6) for v in rho.values()}) == 3
+    assert entry.tags == [s for _c in CONDITIONS for s in tests]  # each set named by its tag
+
+
+def test_a_model_with_represent_many_is_asked_once(evaluated):
+    _entry, tests, poses, metrics, _arrays = evaluated
+    many, _ = evaluate_model(ToyMany(PROFILE, 0, (1, 1, 1)), tests, poses, PROFILE, "sim")
+    assert json.dumps(many, sort_keys=True) == json.dumps(metrics, sort_keys=True)
 
 
 def test_reconstruction_mse_is_per_sample_mse_of_the_condition(evaluated):
@@ -125,6 +163,13 @@ def test_reconstruction_mse_is_per_sample_mse_of_the_condition(evaluated):
                 e = per_sample_mse(tests[s][m], rec[m], name=m)
                 np.testing.assert_allclose(arrays[f"mse/{s}/{cond}/{m}"], e, rtol=1e-5)
                 errs.append(e)
+                if s == "test1":  # examples for the figures: the first set's first 4 samples
+                    np.testing.assert_allclose(arrays[f"recon/{s}/{cond}/{m}"], rec[m][:4],
+                                               rtol=1e-6)
+                    np.testing.assert_array_equal(arrays[f"input/{s}/{m}"], tests[s][m][:4])
+                    assert arrays[f"recon/{s}/{cond}/{m}"].dtype == np.float32
+                else:
+                    assert f"recon/{s}/{cond}/{m}" not in arrays and f"input/{s}/{m}" not in arrays
             got = metrics["reconstruction"][cond][m]
             assert got["mean_mse"] == pytest.approx(np.concatenate(errs).mean(), rel=1e-5)
             assert got["median_mse"] == pytest.approx(np.median(np.concatenate(errs)), rel=1e-5)
@@ -142,8 +187,13 @@ def test_roc_between_sets_2_and_3_is_computed_and_right(evaluated):
         got = metrics["roc_2_3"][k]
         assert (got is None and not np.isfinite(v)) or got == pytest.approx(v, abs=1e-5), k
     assert 0 < roc.summary()["tp"] < 14 and roc.summary()["fp"] + roc.summary()["tn"] > 0
-    np.testing.assert_array_equal(arrays["roc/tp"], roc.tp)
-    np.testing.assert_array_equal(arrays["roc/candidate"], roc.candidate)
+    assert metrics["roc_2_3"]["confusion"] == np.asarray(roc.confusion).tolist()
+    for f in ROC_FIELDS:
+        np.testing.assert_allclose(arrays[f"roc/{f}"], getattr(roc, f), rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(arrays["roc/distances"], d23, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(arrays["roc/pose_distances"],
+                               pose_distance(poses["test2"], poses["test3"]), atol=1e-6)
+    assert arrays["roc/distances"].dtype == arrays["roc/pose_distances"].dtype == np.float32
 
 
 def test_viewcells_run_at_the_rocs_best_threshold(evaluated):
@@ -162,12 +212,15 @@ def test_viewcells_run_at_the_rocs_best_threshold(evaluated):
     assert vc["closures"] == {f"{names[a]}->{names[b]}": int(closures[a, b]) for a in range(3)
                               for b in range(3) if a != b and closures[a, b]}
     assert vc["within_set"] == {names[a]: int(closures[a, a]) for a in range(3)}
-    np.testing.assert_array_equal(arrays["viewcell/cell"], res.cell)
+    for f in VIEWCELL_FIELDS:
+        np.testing.assert_array_equal(arrays[f"viewcell/{f}"], getattr(res, f))
+    np.testing.assert_array_equal(arrays["viewcell/set_starts"], [0, 14, 28])
 
 
 def test_a_distances_only_model_gets_the_same_rsa_and_roc(evaluated):
     _entry, tests, poses, metrics, _arrays = evaluated
-    other, _ = evaluate_model(DistancesOnly(PROFILE, 0, (1, 1, 1)), tests, poses, PROFILE, "sim")
+    model = DistancesOnly(PROFILE, 0, (1, 1, 1))
+    other, _ = evaluate_model(model, tests, poses, PROFILE, "sim")
     assert other["reconstruction"] == {}
     for cond in CONDITIONS:
         for s in tests:
@@ -177,6 +230,23 @@ def test_a_distances_only_model_gets_the_same_rsa_and_roc(evaluated):
             metrics["rsa"][cond]["all_sets"]["mean_rho"], abs=1e-5)
     assert other["roc_2_3"]["auc"] == pytest.approx(metrics["roc_2_3"]["auc"], abs=1e-6)
     assert other["viewcells"]["n_cells"] == metrics["viewcells"]["n_cells"]
+    assert ("test2", "test3") in model.tags and ("all", "all") in model.tags
+
+
+@pytest.mark.parametrize("make", [Toy, DistancesOnly])
+def test_without_a_roc_the_threshold_is_the_distance_quantile(make):
+    tests, poses = _sets()
+    never = Profile(**{**PROFILE.to_dict(), "models": ("toy",), "pose_threshold": 1e-9})
+    m, arrays = evaluate_model(make(never, 0, (1, 1, 1)), tests, poses, never, "sim")
+    assert m["roc_2_3"] is None and "pose_threshold=1e-09" in m["roc_2_3_skipped"]
+    assert not any(k.startswith("roc/") for k in arrays)
+    d = correlation_distances(*[np.concatenate([_toy_z(tests[s]) for s in tests])] * 2)
+    q = float(np.quantile(d[~np.eye(len(d), dtype=bool)], 0.05))
+    vc = m["viewcells"]
+    assert vc["threshold_source"] == "quantile" and vc["threshold"] == pytest.approx(q, rel=1e-4)
+    res = ViewCellMemory(threshold=q, metric="precomputed", pose_threshold=1e-9).run(
+        d, np.concatenate([poses[s] for s in tests]))
+    assert vc["n_cells"] == res.n_cells and vc["n_relocalisations"] == res.relocalisations.size
 
 
 def test_physical_suite_has_no_place_recognition_and_a_fixed_threshold_is_used():

@@ -220,6 +220,56 @@ def test_runtime_and_package_stop_on_the_same_criteria(tmp_path):
     r = loc.step({m: a[0] for m, a in x.items()})
     assert r.converged and abs(r.n_iter - int(ref["n_iter"][0])) <= 1
     np.testing.assert_allclose(r.z, ref["latent"][0], rtol=1e-4, atol=1e-5)
+    online = OnlineLocaliser(net, warm_start=False, amortised=False, max_iter=4000)
+    r = online.step({m: a[0] for m, a in x.items()})
+    assert r.converged and r.n_iter == int(ref["n_iter"][0])
+    short = OnlineLocaliser(net, warm_start=False, amortised=False, max_iter=50).step(
+        {m: a[0] for m, a in x.items()})
+    assert not short.converged and short.n_iter == 50
+
+
+def _raw_suite(n, seed):
+    from multipred.data import Dataset
+
+    rng = np.random.default_rng(seed)
+    img = rng.integers(0, 256, (n, 1, 3, 3)).astype(np.uint8)  # 9 visual inputs
+    return Dataset(img, rng.normal(size=(n, 72)) * [1.0] * 71 + [0.0], rng.normal(size=(n, 3)))
+
+
+@pytest.mark.parametrize("make", ["online", "runtime"])
+def test_raw_steps_use_the_stored_preprocessing(tmp_path, make):
+    from multipred.data import Preprocessor
+
+    train, test = _raw_suite(20, 0), _raw_suite(3, 1)
+    pre = Preprocessor().fit(train)
+    net = MultiPredNet({"visual": [4], "tactile": [5]}, latent=K, cause_lr=CAUSE_LR,
+                       cause_init=INIT, leak=LEAK).initialize({"visual": 9, "tactile": 72})
+    kw = {"warm_start": False, "amortised": False, "max_iter": 10, "tol": 0}
+    loc = OnlineLocaliser(net, preprocessor=pre, **kw) if make == "online" else load(
+        export_model(net, tmp_path / "m.npz", preprocessor=pre, dtype="float32"), **kw)
+    X = pre.transform(test)
+    for i in range(3):
+        raw = loc.step({"visual": test.visual[i], "tactile": test.tactile[i]}, raw=True)
+        ready = loc.step({m: X[m][i] for m in X})
+        np.testing.assert_allclose(raw.z, ready.z, rtol=1e-5, atol=1e-6)
+    x = loc.preprocess({"tactile": test.tactile[0]})["tactile"]
+    np.testing.assert_allclose(x, X["tactile"][0], rtol=1e-5, atol=1e-6)
+
+
+def test_replay_keeps_the_poses_with_the_view_cells():
+    from multipred.online import replay
+
+    net = _model()
+    X = _inputs(6, 11)
+    poses = np.random.default_rng(12).normal(size=(6, 3))
+    loc = OnlineLocaliser(net, threshold=1e-14, warm_start=False, amortised=False, max_iter=5,
+                          tol=0)
+    steps = replay(loc, X, poses)
+    res = loc.result()
+    assert len(steps) == 6 and res.n_cells >= 2
+    np.testing.assert_array_equal(res.cell_poses, poses[res.cell_samples])
+    np.testing.assert_array_equal(res.poses, poses)
+    assert [r.cell for r in steps] == list(res.cell)
 
 
 @pytest.mark.parametrize("make", ["online", "runtime"])
