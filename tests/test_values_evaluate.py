@@ -55,8 +55,8 @@ class Toy(_Entry):
         return _toy_z(inputs)
 
     def reconstruct(self, inputs, z=None):
-        z = self.represent(inputs) if z is None else z
-        return {m: 0.5 * z @ B[m] for m in DIMS}
+        z = _toy_z(inputs) if z is None else z
+        return {m: 0.5 * z @ B[m] + 0.01 * len(inputs) for m in DIMS}
 
 
 def _toy_z(inputs):
@@ -103,7 +103,7 @@ def _sets():
     for s, p in poses.items():
         h = np.c_[p[:, :2], np.cos(p[:, 2]), np.sin(p[:, 2])]
         tests[s] = {m: (np.tanh(h @ maps[m]) + 0.05 * rng.normal(size=(n, d)))
-                    .astype(np.float32) for m, d in DIMS.items()}
+                    .astype(np.float32 if m == "visual" else np.float64) for m, d in DIMS.items()}
     return tests, poses
 
 
@@ -160,14 +160,17 @@ def test_reconstruction_mse_is_per_sample_mse_of_the_condition(evaluated):
             errs = []
             for s in tests:
                 rec = entry.reconstruct(condition_inputs(tests[s], cond))
+                assert rec[m].shape == tests[s][m].shape
                 e = per_sample_mse(tests[s][m], rec[m], name=m)
                 np.testing.assert_allclose(arrays[f"mse/{s}/{cond}/{m}"], e, rtol=1e-5)
                 errs.append(e)
                 if s == "test1":  # examples for the figures: the first set's first 4 samples
                     np.testing.assert_allclose(arrays[f"recon/{s}/{cond}/{m}"], rec[m][:4],
                                                rtol=1e-6)
-                    np.testing.assert_array_equal(arrays[f"input/{s}/{m}"], tests[s][m][:4])
+                    np.testing.assert_allclose(arrays[f"input/{s}/{m}"], tests[s][m][:4],
+                                               rtol=1e-6)
                     assert arrays[f"recon/{s}/{cond}/{m}"].dtype == np.float32
+                    assert arrays[f"input/{s}/{m}"].dtype == np.float32
                 else:
                     assert f"recon/{s}/{cond}/{m}" not in arrays and f"input/{s}/{m}" not in arrays
             got = metrics["reconstruction"][cond][m]
@@ -220,7 +223,9 @@ def test_viewcells_run_at_the_rocs_best_threshold(evaluated):
 def test_a_distances_only_model_gets_the_same_rsa_and_roc(evaluated):
     _entry, tests, poses, metrics, _arrays = evaluated
     model = DistancesOnly(PROFILE, 0, (1, 1, 1))
-    other, _ = evaluate_model(model, tests, poses, PROFILE, "sim")
+    other, arrays = evaluate_model(model, tests, poses, PROFILE, "sim")
+    assert all(arrays[f"rdm/{s}/{c}"].dtype == np.float32 for s in tests for c in CONDITIONS)
+    assert model.tags[:3] == [(s, s) for s in tests]  # each set's own distances, by its tag
     assert other["reconstruction"] == {}
     for cond in CONDITIONS:
         for s in tests:

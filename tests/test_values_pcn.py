@@ -200,6 +200,29 @@ def test_exported_header_holds_the_models_settings(tmp_path):
     assert read_spec(export_model(relu, tmp_path / "r.npz"))["slope"] == 0.0
 
 
+def test_load_for_export_reads_a_folder_or_a_file(tmp_path):
+    import json
+
+    from multipred.data import Preprocessor
+    from multipred.export import load_for_export
+
+    net = _model()
+    pre = Preprocessor().fit(_raw_suite(10, 3))
+    folder = tmp_path / "trained"
+    folder.mkdir()
+    with pytest.raises(FileNotFoundError, match="no model.npz in this folder"):
+        load_for_export(folder)
+    net.save(folder / "model.npz")
+    got, none = load_for_export(folder)
+    assert none is None and got.cause_init == INIT
+    (folder / "preprocessor.json").write_text(json.dumps(pre.to_dict()))
+    got, got_pre = load_for_export(folder)
+    assert got_pre.to_dict() == pre.to_dict()
+    np.testing.assert_array_equal(got.latent_weights["tactile"], net.latent_weights["tactile"])
+    got, none = load_for_export(folder / "model.npz")
+    assert none is None and got.get_params()["cause_lr"] == CAUSE_LR
+
+
 @pytest.mark.parametrize("present", [("visual", "tactile"), ("visual",), ("tactile",)])
 def test_runtime_steps_on_an_export_match_the_oracle(tmp_path, present):
     net = _model()
