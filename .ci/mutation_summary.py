@@ -1,8 +1,9 @@
 """Summarise a mutmut run (``tox -e mutation``): killed share per module and the survivors.
 
 Reads the ``*.meta`` files mutmut writes under ``mutants/``. A mutant counts as killed when a
-test failed on it, or when it made the tests time out or crash; survivors and mutants that no
-selected test reaches count against the score; mutants not checked yet are reported apart.
+test failed on it, or when it made the tests time out or crash; survivors, mutants that no
+selected test reaches and suspicious ones (the test runner itself raised) count against the
+score; mutants not checked yet are reported apart.
 
     python .ci/mutation_summary.py [--survivors] [--min-killed 90]
 """
@@ -18,6 +19,7 @@ from pathlib import Path
 KILLED = {1, 3, 36, 24, -24, 152, 255, -11, -9, 37}
 SURVIVED = {0}
 NO_TESTS = {5, 33}
+SUSPICIOUS = {35}  # the test runner itself raised: neither a kill nor a survival
 
 
 def summarise(mutants: Path) -> tuple[dict, list]:
@@ -31,9 +33,9 @@ def summarise(mutants: Path) -> tuple[dict, list]:
         for key, code in codes.items():
             kind = ("not checked" if code is None else "killed" if code in KILLED
                     else "survived" if code in SURVIVED else "no tests" if code in NO_TESTS
-                    else "other")
+                    else "suspicious" if code in SUSPICIOUS else "other")
             c[kind] += 1
-            if kind in ("survived", "no tests"):
+            if kind in ("survived", "no tests", "suspicious", "other"):
                 survivors.append((key, kind))
         per_module[module] = c
     return per_module, survivors
@@ -52,7 +54,7 @@ def main(argv=None) -> int:
         return 1
     total = Counter()
     print(f"{'module':<40}{'mutants':>8}{'killed':>8}{'survived':>9}{'no tests':>9}"
-          f"{'unchecked':>10}{'killed %':>9}")
+          f"{'suspic.':>8}{'unchecked':>10}{'killed %':>9}")
     for module, c in per_module.items():
         total.update(c)
         _row(module, c)
@@ -72,7 +74,7 @@ def _row(name, c):
     checked = sum(c.values()) - c["not checked"]
     share = f"{100 * c['killed'] / checked:.1f}" if checked else "-"
     print(f"{name:<40}{sum(c.values()):>8}{c['killed']:>8}{c['survived']:>9}{c['no tests']:>9}"
-          f"{c['not checked']:>10}{share:>9}")
+          f"{c['suspicious'] + c['other']:>8}{c['not checked']:>10}{share:>9}")
 
 
 if __name__ == "__main__":
