@@ -261,3 +261,31 @@ def test_physical_suite_has_no_place_recognition_and_a_fixed_threshold_is_used()
     fixed = Profile(**{**PROFILE.to_dict(), "models": ("toy",), "viewcell_threshold": 0.4})
     m, _ = evaluate_model(Toy(fixed, 0, (1, 1, 1)), tests, poses, fixed, "sim")
     assert m["viewcells"]["threshold"] == 0.4 and m["viewcells"]["threshold_source"] == "profile"
+
+
+class OwnDistances(Toy):
+    """Representations for the RSA, and distances of its own (Euclidean) for matching."""
+
+    def distances(self, query, reference, tags=("", "")):
+        a, b = _toy_z(query), _toy_z(reference)
+        return np.sqrt(((a[:, None, :] - b[None, :, :]) ** 2).sum(-1)) / 4
+
+
+def test_the_roc_uses_a_models_own_distances():
+    tests, poses = _sets()
+    m, arrays = evaluate_model(OwnDistances(PROFILE, 0, (1, 1, 1)), tests, poses, PROFILE, "sim")
+    own = OwnDistances(PROFILE, 0, (1, 1, 1)).distances(tests["test2"], tests["test3"])
+    np.testing.assert_allclose(arrays["roc/distances"], own, rtol=1e-5, atol=1e-7)
+    roc = place_recognition_roc(own, poses["test2"], None, poses["test3"], metric="precomputed",
+                                pose_threshold=0.25, thresholds=np.linspace(0.001, 1, 40))
+    assert m["roc_2_3"]["auc"] == pytest.approx(roc.auc, abs=1e-9)
+
+
+def test_a_sim_suite_without_set_3_has_no_roc():
+    tests, poses = _sets()
+    for gone in ("test3", "test2"):
+        t = {k: v for k, v in tests.items() if k != gone}
+        p = {k: v for k, v in poses.items() if k != gone}
+        m, arrays = evaluate_model(Toy(PROFILE, 0, (1, 1, 1)), t, p, PROFILE, "sim")
+        assert "roc_2_3" not in m and not any(k.startswith("roc/") for k in arrays)
+        assert m["viewcells"]["threshold_source"] == "quantile"
