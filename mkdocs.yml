@@ -74,6 +74,7 @@ nav:
       - Online inference and the runtime: online.md
       - SLAM: slam.md
       - The paper's protocol: protocol.md
+      - Testing: testing.md
   - Results: results/README.md
   - API reference:
       - api/index.md
