@@ -165,6 +165,12 @@ CASES = {
     "localise": [["--model", "DATA/train.npz", "--data", "DATA"],
                  ["--model", "NONE", "--data", "DATA", "--tol", "x"],
                  ["--model", "NONE", "--data", "DATA"]],
+    "import-bag": [["NONE", "--preset", "whiskeye", "--out", "DATA", "--set", "train"],
+                   ["NONE", "--preset", "whiskeye", "--out", "NEW", "--set", "a/b"],
+                   ["NONE", "--preset", "whiskeye", "--out", "NEW", "--set", "run"]],
+    "slam": [["--views", "oracle", "--data", "DATA", "--out", "DATA/train.npz"],
+             ["--views", "oracle", "--data", "DATA", "--out", "NEW", "--cell-size", "-1"],
+             ["--views", "oracle", "--data", "NONE", "--out", "NEW"]],
 }
 
 
