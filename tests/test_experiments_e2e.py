@@ -49,8 +49,14 @@ def test_every_artefact_exists(run_dir):
     assert set(data["sizes"]) == {"train"} | {f"test{i}" for i in range(1, 7)}
     for name, d in data["diagnostics"].items():
         assert {"n", "contact_share", "whiskers_per_contact", "rsa", "above_random"} <= set(d)
-        assert set(d["rsa"]) == {"tactile", "visual", "random"}, name
+        # the simulated robot's infrared ring is the third sense (a set whose ranges never
+        # change has no range RSA)
+        assert {"tactile", "visual", "random"} <= set(d["rsa"]) <= {
+            "tactile", "visual", "range", "random"}, name
+        assert ("range" in d["rsa"]) == ("range" in d["above_random"]), name
+    assert "range" in data["diagnostics"]["train"]["rsa"]
     assert "## The data: what each sense holds before any model" in report
+    assert "range alone" in report
 
 
 @pytest.mark.slow
