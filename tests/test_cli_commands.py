@@ -114,7 +114,11 @@ def _printed_table(text):
 
 def _check_evaluation(text, got, want):
     """The JSON equals the library's result; the table shows the JSON's numbers; the pooled
-    reading is the sample-weighted mean of the per-set means."""
+    reading is the sample-weighted mean of the per-set means; the file says what wrote it."""
+    from multipred.cli._output import JSON_MARK
+
+    got = dict(got)
+    assert got.pop(JSON_MARK) == "multipred evaluate"
     assert json.dumps(got, sort_keys=True) == json.dumps(want, sort_keys=True)
     table = _printed_table(text)
     assert set(table) == set(CONDITIONS)
