@@ -92,14 +92,18 @@ def _cast(a, dt, name):
 
 def load_for_export(model):
     """``(net, preprocessor or None)`` from a trained-model folder or a model ``.npz`` file."""
-    from multipred._record import read_trained_folder
+    from multipred._record import read_json, read_trained_folder
     from multipred.pcn.model import MultiPredNet
 
     model = Path(model)
     if model.is_dir():
         path = model / "model.npz"
-        if (model / "entry.json").exists():
+        if (model / "entry.json").exists():  # a folder from 'multipred train': checked whole
             _, pre = read_trained_folder(model, model="multipred")
+        elif (model / "preprocessor.json").exists():  # a model and its preprocessing alone
+            from multipred.data import Preprocessor
+
+            pre = Preprocessor.from_dict(read_json(model / "preprocessor.json"))
         else:
             pre = None
         if not path.exists():
