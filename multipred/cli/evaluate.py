@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from multipred.experiments.profiles import CONDITIONS
-
 HELP = "score a trained model (or the random / template controls) on test sets"
 DESCRIPTION = (
     "Compute the paper's measures on every test set of DATA: rowwise RSA between the "
@@ -47,10 +45,11 @@ def _print(res) -> None:
     for note in res["notes"]:
         print(f"note: {note}")
     print(f"{res['model']} on {', '.join(f'{k} ({v})' for k, v in res['sets'].items())}")
-    print(f"{'condition':<10} {'mean rho':>9} {'significant':>12}")
-    for c in CONDITIONS:
+    width = max(10, *(len(c) for c in res["conditions"]))
+    print(f"{'condition':<{width}} {'mean rho':>9} {'significant':>12}")
+    for c in res["conditions"]:
         pooled = res["rsa"][c]["pooled"]
-        print(f"{c:<10} {pooled['mean_rho']:>9.3f} {100 * pooled['fraction_significant']:>11.1f}%")
+        print(f"{c:<{width}} {pooled['mean_rho']:>9.3f} {100 * pooled['fraction_significant']:>11.1f}%")
     roc = res.get("roc_2_3")
     if roc:
         print(f"ROC test2 against test3: AUC {roc['auc']:.3f}, best threshold "

@@ -163,6 +163,17 @@ class Dataset:
         """The per-sample fields present, by name (no copies)."""
         return {k: getattr(self, k) for k in FIELDS if getattr(self, k) is not None}
 
+    def modalities(self, *, defaults_only: bool = False) -> dict[str, np.ndarray]:
+        """The raw sensory arrays present, by registered modality name (no copies).
+
+        See :mod:`multipred.data.modalities`; ``defaults_only`` leaves out the modalities used
+        only when asked for (the right eye).
+        """
+        from multipred.data.modalities import MODALITIES, present
+
+        return {n: getattr(self, MODALITIES[n].field)
+                for n in present(self, defaults_only=defaults_only)}
+
     def __repr__(self) -> str:
         name = self.meta.get("set", "?")
         extra = ", ".join(k for k in _OPTIONAL if getattr(self, k) is not None)

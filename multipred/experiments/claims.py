@@ -21,6 +21,12 @@ def mean_rho_p(rho: float, n: int) -> float:
     return float(2 * stats.t.sf(abs(t), n - 2))
 
 
+def _missing_conditions(models: dict) -> list:
+    """The paper's conditions (``both``, ``visual``, ``tactile``) absent from some model's RSA."""
+    return [c for c in CONDITIONS if any(c not in ((mm or {}).get("rsa") or {})
+                                         for mm in models.values())]
+
+
 def _pooled(models, name, cond):
     return models[name]["rsa"][cond]["pooled"]
 
@@ -35,6 +41,12 @@ def check_claims(models: dict, suite: str, alpha: float) -> dict:
     def put(key, ok, evidence):
         out[key] = {"text": CLAIMS[key], "reproduced": ok, "evidence": evidence}
 
+    missing = _missing_conditions(models)
+    if missing:
+        for key in CLAIMS:
+            put(key, None, "the paper's claims are about its two senses; this run has no "
+                f"condition {', '.join(missing)}")
+        return out
     have = set(models)
     if {PCN, JZ, JK} <= have:
         rows, ok = [], True
@@ -133,6 +145,8 @@ def claim_margins(models: dict, suite: str, alpha: float) -> dict:
     from multipred.analysis import rho_critical
 
     out: dict = {}
+    if _missing_conditions(models):
+        return out
     have = set(models)
     if {PCN, JZ, JK} <= have:
         out["mpn_beats_jmvae_rsa"] = {

@@ -1,6 +1,6 @@
 """Evaluation of one trained model on every test set, as the paper does it.
 
-For every test set and sensory condition ("both", "visual" only, "tactile" only): the
+For every test set and sensory condition (every non-empty subset of the modalities: "both",
 representations (or the model's own distances), the representation RDM, the pose RDM and the
 rowwise RSA; for generative models the reconstruction of every modality and its per-sample MSE.
 Per-sample RSA results of all test sets are also pooled (the paper's N = 292 for the physical
@@ -12,16 +12,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from multipred.experiments.profiles import CONDITIONS, Profile
+from multipred.experiments.profiles import Profile, condition_members, conditions, full_condition
 
 
 def condition_inputs(inputs: dict, condition: str) -> dict:
-    """The model inputs under a sensory condition: drop-out leaves a modality out of the dict."""
-    if condition == "both":
-        return dict(inputs)
-    if condition not in inputs:
-        raise ValueError(f"condition {condition!r} names no modality of {list(inputs)}")
-    return {condition: inputs[condition]}
+    """The model inputs under a sensory condition: drop-out leaves modalities out of the dict.
+
+    ``condition`` is ``"both"`` (every modality) or modality names joined with ``+``.
+    """
+    return {m: inputs[m] for m in condition_members(condition, inputs)}
 
 
 def _summary(res) -> dict:
@@ -29,7 +28,8 @@ def _summary(res) -> dict:
             "n": len(res.rho)}
 
 
-def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str):
+def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str,
+                   modalities=None):
     """Score ``entry`` on every test set.
 
     Parameters
@@ -41,6 +41,9 @@ def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str
         Test-set name -> ``(n, 3)`` ground-truth head poses.
     profile : Profile
     suite : str
+    modalities : sequence of str, optional
+        The modalities evaluated (default: every modality of the profile); the conditions are
+        their non-empty subsets (:func:`multipred.experiments.profiles.conditions`).
 
     Returns
     -------
@@ -52,6 +55,9 @@ def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str
     from multipred.analysis import per_sample_mse, pose_rdm, representation_rdm, rsa
     from multipred.analysis.rsa_readings import rsa_readings
 
+    names = list(profile.modalities) if modalities is None else list(modalities)
+    conds = conditions(names)
+    tests = {s: {m: x[m] for m in names} for s, x in tests.items()}
     metrics: dict = {"rsa": {}, "reconstruction": {}}
     arrays: dict[str, np.ndarray] = {}
     pose_all = pose_rdm(np.concatenate([poses[s] for s in tests]))
@@ -60,11 +66,11 @@ def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str
     known = {}
     if hasattr(entry, "represent_many"):
         known = entry.represent_many({(s, c): condition_inputs(x, c)
-                                      for c in CONDITIONS for s, x in tests.items()})
-    for cond in CONDITIONS:
+                                      for c in conds for s, x in tests.items()})
+    for cond in conds:
         pairs, zs = [], []
         per_set = {}
-        recon = {m: [] for m in profile.modalities} if entry.generative else None
+        recon = {m: [] for m in names} if entry.generative else None
         for set_name, inputs in tests.items():
             sub = condition_inputs(inputs, cond)
             z = known[(set_name, cond)] if known else entry.represent(sub, tag=set_name)
@@ -83,7 +89,7 @@ def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str
             arrays[f"p/{set_name}/{cond}"] = np.asarray(res.p)
             if recon is not None:
                 rec = entry.reconstruct(sub, z=z)
-                for m in profile.modalities:
+                for m in names:
                     err = per_sample_mse(inputs[m], rec[m], name=m)
                     recon[m].append(err)
                     arrays[f"mse/{set_name}/{cond}/{m}"] = err
@@ -107,8 +113,9 @@ def evaluate_model(entry, tests: dict, poses: dict, profile: Profile, suite: str
                     "median_mse": float(np.median(np.concatenate(v)))}
                 for m, v in recon.items()}
     if suite == "sim":
+        full = full_condition(names)
         metrics.update(_sim_place_recognition(entry, tests, poses, profile, arrays,
-                                              all_distances.get("both")))
+                                              all_distances.get(full), full))
     return metrics, arrays
 
 
@@ -122,7 +129,8 @@ VIEWCELL_FIELDS = ("cell", "is_relocalisation", "matched_cell", "matched_pose", 
                    "poses", "cell_poses", "cell_samples")
 
 
-def _sim_place_recognition(entry, tests, poses, profile, arrays, all_distances=None) -> dict:
+def _sim_place_recognition(entry, tests, poses, profile, arrays, all_distances=None,
+                           full="both") -> dict:
     """View-cell memory over the test sets in sequence and the ROC between sets 2 and 3."""
     from multipred.analysis import ViewCellMemory, place_recognition_roc, pose_distance
     from multipred.experiments.models import _Entry, correlation_distances
@@ -130,9 +138,9 @@ def _sim_place_recognition(entry, tests, poses, profile, arrays, all_distances=N
     out: dict = {}
     names = list(tests)
     if "test2" in tests and "test3" in tests:
-        if type(entry).distances is _Entry.distances and "z/test2/both" in arrays:
+        if type(entry).distances is _Entry.distances and f"z/test2/{full}" in arrays:
             # the default distances of representations already inferred: do not infer again
-            d23 = correlation_distances(arrays["z/test2/both"], arrays["z/test3/both"])
+            d23 = correlation_distances(arrays[f"z/test2/{full}"], arrays[f"z/test3/{full}"])
         else:
             d23 = entry.distances(tests["test2"], tests["test3"], tags=("test2", "test3"))
         try:
@@ -154,7 +162,7 @@ def _sim_place_recognition(entry, tests, poses, profile, arrays, all_distances=N
                 pose_distance(poses["test2"], poses["test3"]), np.float32)
     pose = np.concatenate([poses[s] for s in names])
     starts = np.cumsum([0] + [len(poses[s]) for s in names])[:-1]
-    z_all = [arrays.get(f"z/{s}/both") for s in names]
+    z_all = [arrays.get(f"z/{s}/{full}") for s in names]
     if all(z is not None for z in z_all):
         x, metric = np.concatenate(z_all), "correlation"
     elif all_distances is not None:  # distances only, already computed for the RSA

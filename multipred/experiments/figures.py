@@ -14,7 +14,7 @@ import numpy as np
 
 from multipred._io import load_npz
 from multipred.experiments.models import LABELS
-from multipred.experiments.profiles import CONDITIONS
+from multipred.experiments.profiles import CONDITIONS, present_conditions
 
 COND_TITLE = {"both": "both modalities", "visual": "vision only", "tactile": "touch only"}
 MODEL_COLOURS = {"multipred": "c", "jmvae-zero": "r", "jmvae-kl": "k", "random": "m",
@@ -46,6 +46,16 @@ class FigureInputs:
     def pose_threshold(self) -> float:
         return self.metrics["settings"]["pose_threshold"]
 
+    @property
+    def conditions(self) -> tuple:
+        """The drop-out conditions of the run (the full set first)."""
+        return present_conditions(self.metrics.get("models") or {}) or CONDITIONS
+
+    @property
+    def full(self) -> str:
+        """The condition with every modality present (``"both"`` for the paper's senses)."""
+        return self.conditions[0]
+
     def pooled(self, model: str, kind: str, cond: str) -> np.ndarray:
         """``kind/<set>/cond`` arrays of ``model`` concatenated over the test sets."""
         return np.concatenate([self.arrays[model][f"{kind}/{t}/{cond}"] for t in self.tests])
@@ -56,7 +66,7 @@ class FigureInputs:
     @property
     def generative(self) -> list:
         first = self.tests[0]
-        return [m for m in self.models if f"mse/{first}/both/visual" in self.arrays[m]]
+        return [m for m in self.models if f"mse/{first}/{self.full}/visual" in self.arrays[m]]
 
 
 def load_eval_arrays(eval_dirs: dict) -> dict:
@@ -117,7 +127,7 @@ def fig_rdms(fi: FigureInputs, set_name: str | None = None):
     from multipred.analysis import pose_rdm
 
     set_name = set_name or fi.tests[0]
-    rdms = {LABELS.get(m, m): fi.arrays[m][f"rdm/{set_name}/both"] for m in fi.models}
+    rdms = {LABELS.get(m, m): fi.arrays[m][f"rdm/{set_name}/{fi.full}"] for m in fi.models}
     rdms["pose"] = pose_rdm(fi.sets[set_name].poses)
     fig = plots.plot_rdms(rdms, max_samples=100)
     return fig, (f"RDMs of test set {set_name} (first 100 samples at most) for every model and "
@@ -136,9 +146,10 @@ def fig_rsa_conditions(fi: FigureInputs):
 
     crit, crit_total = _rho_critical(fi), _total_rho_critical(fi)
     fig = _figure((13, 10))
-    axes = fig.subplots(3, 3, height_ratios=(1, 1, 1.25))
+    conds = fi.conditions
+    axes = fig.subplots(3, len(conds), height_ratios=(1, 1, 1.25), squeeze=False)
     colours = fi.colours(fi.models)
-    for j, cond in enumerate(CONDITIONS):
+    for j, cond in enumerate(conds):
         rhos = {LABELS.get(m, m): fi.pooled(m, "rho", cond) for m in fi.models}
         sig = {LABELS.get(m, m): (fi.pooled(m, "p", cond) < fi.alpha)
                & (fi.pooled(m, "rho", cond) > 0) for m in fi.models}
@@ -164,7 +175,7 @@ def fig_rsa_per_set(fi: FigureInputs, model: str = "multipred"):
 
     if model not in fi.arrays:
         return None
-    rhos = {t: fi.arrays[model][f"rho/{t}/both"] for t in fi.tests}
+    rhos = {t: fi.arrays[model][f"rho/{t}/{fi.full}"] for t in fi.tests}
     fig = plots.plot_rho_boxplots(rhos, rho_critical=_rho_critical(fi),
                                   colors=SET_COLOURS[:len(fi.tests)])
     fig.axes[0].set_title(f"{LABELS.get(model, model)}: rho per test set")
@@ -181,7 +192,7 @@ def fig_reconstruction_mse(fi: FigureInputs):
     fig = _figure((12, 4.5))
     axes = fig.subplots(1, 2)
     for ax, mod in zip(axes, ("tactile", "visual")):
-        mse = {LABELS.get(m, m): {c: fi.pooled(m, "mse", f"{c}/{mod}") for c in CONDITIONS}
+        mse = {LABELS.get(m, m): {c: fi.pooled(m, "mse", f"{c}/{mod}") for c in fi.conditions}
                for m in gen}
         plots.plot_mse_boxplots(mse, ax=ax, colors=fi.colours(gen), title=f"{mod} reconstruction")
     return fig, "Reconstruction MSE of each modality under the three conditions (paper figure 8)"

@@ -8,9 +8,58 @@ from __future__ import annotations
 
 import copy
 from dataclasses import asdict, dataclass, field, replace
+from itertools import combinations
 
 SUITES = ("sim", "physical")
+#: the drop-out conditions of the paper's two senses (see :func:`conditions`)
 CONDITIONS = ("both", "visual", "tactile")
+#: the name the paper's full two-sense condition keeps
+BOTH = "both"
+
+
+def conditions(modalities) -> tuple:
+    """The drop-out conditions of a model trained on ``modalities``: every non-empty subset.
+
+    A subset is named by its members joined with ``+`` in the model's order, largest subsets
+    first (the full set first, single modalities last); for the paper's ``visual`` + ``tactile``
+    the full set keeps its name ``"both"``, so the conditions are ``("both", "visual",
+    "tactile")``. Three modalities give 7 conditions, M give ``2**M - 1``.
+    """
+    names = list(modalities)
+    if not names or len(set(names)) != len(names) or any(
+            not isinstance(n, str) or "+" in n or n == BOTH for n in names):
+        raise ValueError(f"modalities must be distinct names without '+', got {names}")
+    out = ["+".join(c) for k in range(len(names), 0, -1) for c in combinations(names, k)]
+    if names == ["visual", "tactile"]:
+        out[0] = BOTH
+    return tuple(out)
+
+
+def condition_members(condition: str, modalities) -> list:
+    """The modalities present under ``condition`` (a name from :func:`conditions`)."""
+    names = list(modalities)
+    if condition == BOTH:
+        return names
+    members = condition.split("+")
+    unknown = [m for m in members if m not in names]
+    if unknown or len(set(members)) != len(members):
+        raise ValueError(f"condition {condition!r} names no subset of the modalities {names}")
+    return members
+
+
+def full_condition(modalities) -> str:
+    """The condition with every modality present (``"both"`` for the paper's two senses)."""
+    return conditions(modalities)[0]
+
+
+def present_conditions(models: dict) -> tuple:
+    """The conditions found in the ``"rsa"`` metrics of ``models`` (name -> metrics), in the
+    order they first appear; ``("both", "visual", "tactile")`` for the paper's runs."""
+    seen: dict = {}
+    for mm in models.values():
+        for c in (mm or {}).get("rsa") or {}:
+            seen.setdefault(c, None)
+    return tuple(seen)
 
 
 @dataclass(frozen=True)

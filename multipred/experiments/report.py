@@ -19,8 +19,8 @@ from multipred._version import code_commit
 from multipred.experiments.claims import check_claims
 from multipred.experiments.models import LABELS
 from multipred.experiments.paper import PHYSICAL_RSA, SIM_ROC
-from multipred.experiments.profiles import CONDITIONS
-from multipred.experiments.report_rsa import COND_LABEL, paper_fit, reading_note, rsa_table
+from multipred.experiments.profiles import present_conditions
+from multipred.experiments.report_rsa import cond_label, paper_fit, reading_note, rsa_table
 
 log = logging.getLogger(__name__)
 
@@ -102,12 +102,13 @@ def render_markdown(m: dict, figures: list[tuple[str, str]]) -> str:
         v = models[name]["rsa"][c].get(reading, {}).get(q)
         return "-" if v is None else (_fmt(v) if q == "mean_rho" else _pct(v))
 
-    lines += rsa_table(list(models), cell)
-    lines += ["", "Per test set (both modalities), mean rho / significant:", ""]
+    conds = present_conditions(models)
+    lines += rsa_table(list(models), cell, conds)
+    lines += ["", "Per test set (every modality present), mean rho / significant:", ""]
     tests = m["test_sets"]
     lines += ["| model | " + " | ".join(tests) + " |", "|---|" + "---|" * len(tests)]
     for name, mm in models.items():
-        sets = mm["rsa"]["both"]["sets"]
+        sets = mm["rsa"][conds[0]]["sets"]
         lines.append(f"| {LABELS.get(name, name)} | " + " | ".join(
             f"{_fmt(sets[t]['mean_rho'])} / {_pct(sets[t]['fraction_significant'])}"
             for t in tests) + " |")
@@ -117,10 +118,10 @@ def render_markdown(m: dict, figures: list[tuple[str, str]]) -> str:
                   ("Mean squared error of each modality rebuilt from the joint representation, "
                   "all test sets together (inputs in the models' scaled units)."), "",
                   "| condition | model | visual MSE | tactile MSE |", "|---|---|---|---|"]
-        for c in CONDITIONS:
+        for c in conds:
             for name, mm in gen.items():
                 r = mm["reconstruction"][c]
-                lines.append(f"| {COND_LABEL[c]} | {LABELS.get(name, name)} | "
+                lines.append(f"| {cond_label(c)} | {LABELS.get(name, name)} | "
                              f"{_fmt(r['visual']['mean_mse'], 5)} | "
                              f"{_fmt(r['tactile']['mean_mse'], 5)} |")
     roc_models = {k: v["roc_2_3"] for k, v in models.items() if v.get("roc_2_3")}

@@ -11,6 +11,11 @@ from multipred.experiments.profiles import CONDITIONS
 
 COND_LABEL = {"both": "both", "visual": "vision only", "tactile": "touch only"}
 
+
+def cond_label(condition: str) -> str:
+    """A condition's label in the tables: the paper's words, or the members (``a + b``)."""
+    return COND_LABEL.get(condition, condition.replace("+", " + "))
+
 #: the paper's physical data: 4 test sets of 73 samples, N = 292 together
 PAPER_SET_N, PAPER_TOTAL_N = 73, 292
 
@@ -22,18 +27,20 @@ COLUMNS = (("mean rho, per-set RDMs", "pooled", "mean_rho"),
            ("significant, one RDM (`all_sets`)", "all_sets", "fraction_significant"))
 
 
-def rsa_table(models: list, cell: Callable[[str, str, str, str], str]) -> list[str]:
+def rsa_table(models: list, cell: Callable[[str, str, str, str], str],
+              conds=CONDITIONS) -> list[str]:
     """Markdown rows: condition x model, the three readings' numbers, and the paper's.
 
-    ``cell(model, condition, reading, quantity)`` renders one number (``"-"`` if absent).
+    ``cell(model, condition, reading, quantity)`` renders one number (``"-"`` if absent);
+    ``conds`` are the drop-out conditions, in order.
     """
     lines = ["| condition | model | " + " | ".join(h for h, _, _ in COLUMNS)
              + " | paper mean rho | paper significant |",
              "|---|---|" + "---|" * (len(COLUMNS) + 2)]
-    for c in CONDITIONS:
+    for c in conds:
         for name in models:
-            paper = PHYSICAL_RSA[c].get(name)
-            lines.append(f"| {COND_LABEL[c]} | {LABELS.get(name, name)} | "
+            paper = PHYSICAL_RSA.get(c, {}).get(name)
+            lines.append(f"| {cond_label(c)} | {LABELS.get(name, name)} | "
                          + " | ".join(cell(name, c, r, q) for _, r, q in COLUMNS) + " | "
                          + (f"{paper[0]:.3f} | {100 * paper[1]:.2f} % |" if paper else "- | - |"))
     return lines

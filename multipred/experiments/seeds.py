@@ -19,7 +19,6 @@ from scipy import stats
 
 from multipred._io import atomic_write
 from multipred.experiments.claims import claim_margins
-from multipred.experiments.profiles import CONDITIONS
 
 READINGS = ("pooled", "all_sets", "pooled_total_n")
 
@@ -72,10 +71,21 @@ def _get(d, *path):
     return d
 
 
+def seed_conditions(models: dict) -> tuple:
+    """The conditions named in the ``rsa/<condition>/...`` headline numbers of ``models``
+    (model -> {name: value}), in order of first appearance."""
+    seen: dict = {}
+    for numbers in models.values():
+        for key in numbers:
+            if key.startswith("rsa/"):
+                seen.setdefault(key.split("/")[1], None)
+    return tuple(seen)
+
+
 def headline_numbers(model: dict) -> dict:
     """The flat ``{name: value}`` headline numbers of one model's metrics in one seed."""
     out = {}
-    for c in CONDITIONS:
+    for c in model.get("rsa") or {}:
         for r in READINGS:
             for q in ("mean_rho", "fraction_significant"):
                 v = _get(model, "rsa", c, r, q)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from multipred.experiments.models import LABELS
-from multipred.experiments.profiles import CONDITIONS
+from multipred.experiments.seeds import seed_conditions
 from multipred.plots._mpl import new_figure
 
 SEED_MARKERS = "osD^vP*Xh<>"
@@ -67,16 +67,17 @@ def claims_figure(m: dict):
 def rsa_figure(m: dict):
     """Mean rho per model and condition over seeds, for the per-set and the one-RDM readings."""
     acr = m["across_seeds"]["models"]
-    models = [k for k in acr if "rsa/both/pooled/mean_rho" in acr[k]]
+    conds = seed_conditions(acr)
+    models = [k for k in acr if f"rsa/{conds[0]}/pooled/mean_rho" in acr[k]] if conds else []
     if not models:
         return None
-    fig = new_figure((12, 0.45 * len(models) * len(CONDITIONS) + 1.5))
+    fig = new_figure((12, 0.45 * len(models) * len(conds) + 1.5))
     axes = fig.subplots(1, 2, sharey=True)
-    labels = [f"{LABELS.get(k, k)}, {c}" for c in CONDITIONS for k in models]
+    labels = [f"{LABELS.get(k, k)}, {c}" for c in conds for k in models]
     for ax, (reading, title) in zip(axes, (("pooled", "per-set RDMs (pooled)"),
                                            ("all_sets", "one RDM over all test sets"))):
         y = 0
-        for c in CONDITIONS:
+        for c in conds:
             for k in models:
                 a = acr[k].get(f"rsa/{c}/{reading}/mean_rho")
                 if a is not None:

@@ -6,8 +6,8 @@ import logging
 from pathlib import Path
 
 from multipred.experiments.models import LABELS
-from multipred.experiments.profiles import CONDITIONS
-from multipred.experiments.report_rsa import COND_LABEL, reading_note, rsa_table
+from multipred.experiments.report_rsa import cond_label, reading_note, rsa_table
+from multipred.experiments.seeds import seed_conditions
 
 log = logging.getLogger(__name__)
 
@@ -122,15 +122,16 @@ def render_seeds_markdown(m: dict, figures: list) -> str:
         return fmt_across(acr["models"][name].get(f"rsa/{c}/{reading}/{q}"),
                           pct=q == "fraction_significant")
 
-    lines += rsa_table(models, cell)
+    conds = seed_conditions(acr["models"])
+    lines += rsa_table(models, cell, conds)
     gen = [k for k in models if any(n.startswith("reconstruction/") for n in acr["models"][k])]
     if gen:
         lines += ["", "## Reconstruction MSE under sensor drop-out", "",
                   "| condition | model | visual MSE | tactile MSE |", "|---|---|---|---|"]
-        for c in CONDITIONS:
+        for c in conds:
             for name in gen:
                 a = acr["models"][name]
-                lines.append(f"| {COND_LABEL[c]} | {LABELS.get(name, name)} | "
+                lines.append(f"| {cond_label(c)} | {LABELS.get(name, name)} | "
                              + " | ".join(fmt_across(a.get(f"reconstruction/{c}/{mod}/mean_mse"),
                                                      digits=5) for mod in ("visual", "tactile"))
                              + " |")

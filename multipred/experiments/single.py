@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +17,9 @@ import numpy as np
 from multipred._io import FileFormatError
 from multipred._record import read_record, read_trained_folder, write_json, write_record
 from multipred.data.dataset import read_sets
+from multipred.data.modalities import MODALITIES, check_modalities, layer_sizes, present
 from multipred.experiments.models import make_entry
-from multipred.experiments.profiles import CONDITIONS, get_profile
+from multipred.experiments.profiles import conditions, get_profile
 
 #: the file each trainable model writes into its folder
 MODEL_FILES = {"multipred": "model.npz", "jmvae-zero": "model.pt", "jmvae-kl": "model.pt"}
@@ -27,7 +29,8 @@ def _training_fingerprint(model: str, prof, seed: int, train) -> str:
     """Digest of everything a checkpoint's training depends on: model, settings, seed, data."""
     h = hashlib.sha256(json.dumps({"model": model, "profile": prof.to_dict(), "seed": seed},
                                   sort_keys=True, default=str).encode())
-    for m in ("visual", "tactile", "poses"):
+    extra = tuple(MODALITIES[n].field for n in prof.modalities if n not in ("visual", "tactile"))
+    for m in ("visual", "tactile", "poses") + extra:
         h.update(np.ascontiguousarray(getattr(train, m)).tobytes())
     return h.hexdigest()[:16]
 
@@ -47,8 +50,12 @@ def amortise_subset(n: int, samples: int | None) -> np.ndarray:
 
 def train_model(model: str, data, out, *, profile: str = "quick", seed: int = 0,
                 epochs: int | None = None, resume: bool = True, amortise: bool = True,
-                amortise_samples: int | None = AMORTISE_SAMPLES) -> Path:
+                amortise_samples: int | None = AMORTISE_SAMPLES, modalities=None) -> Path:
     """Fit ``model`` on the training set of ``data`` and save it, with its preprocessor, in ``out``.
+
+    ``modalities`` names the senses to train on (:mod:`multipred.data.modalities`); by default
+    every registered default modality the training set holds (``visual``, ``tactile`` and, when
+    recorded, ``range``). The layer sizes are the registry's.
 
     For MultiPredNet, ``amortise`` (default) then fits the amortised first guess that the
     online localiser and the exported runtime start inference from
@@ -69,10 +76,12 @@ def train_model(model: str, data, out, *, profile: str = "quick", seed: int = 0,
     train = sets.get("train") or (next(iter(sets.values())) if len(sets) == 1 else None)
     if train is None:
         raise ValueError(f"{data}: no training set (train.npz) among {sorted(sets)}")
+    names = choose_modalities(modalities, train, f"the training set of {data}")
+    prof = replace(prof, modalities=layer_sizes(names))
     entry = make_entry(model, prof, seed, train.visual.shape[1:])
     if not entry.trainable:
         raise ValueError(f"model {model!r} has nothing to train; use 'multipred evaluate' directly")
-    pre = Preprocessor().fit(train)
+    pre = Preprocessor(modalities=names).fit(train)
     inputs = {m: v for m, v in pre.transform(train).items() if m in prof.modalities}
     out = Path(out)
     rec = read_record(out) if out.is_dir() else None
@@ -105,6 +114,13 @@ def train_model(model: str, data, out, *, profile: str = "quick", seed: int = 0,
     return out
 
 
+def choose_modalities(modalities, dataset, where: str) -> list:
+    """``modalities`` checked against ``dataset`` (refused by name), or its default ones."""
+    if modalities is None:
+        return present(dataset, defaults_only=True)
+    return check_modalities(modalities, available=present(dataset), where=where)
+
+
 def data_digest(ds) -> str:
     """Short SHA-256 of a data set's images, tactile vectors and poses."""
     h = hashlib.sha256()
@@ -134,12 +150,15 @@ def load_trained(model_dir):
 
 
 def evaluate_folder(model_dir, data, *, model: str | None = None, profile: str = "quick",
-                    seed: int = 0) -> dict:
-    """RSA (three conditions) and reconstruction MSE of a model on every test set of ``data``.
+                    seed: int = 0, modalities=None) -> dict:
+    """RSA (every drop-out condition) and reconstruction MSE of a model on every test set of
+    ``data``.
 
     ``model_dir`` is a folder from :func:`train_model`; for the untrained controls
     (``random``, ``templates``) give ``model`` instead and a preprocessor is fitted on the
-    data's training set.
+    data's training set. ``modalities`` are the senses evaluated: by default every modality the
+    model was trained on (for a control, the data's default ones; ``templates`` compares
+    ``visual`` and ``tactile`` only); the conditions are their non-empty subsets.
     """
     from multipred.data import Preprocessor
     from multipred.experiments.evaluate import evaluate_model
@@ -147,6 +166,9 @@ def evaluate_folder(model_dir, data, *, model: str | None = None, profile: str =
     if model_dir is not None:
         entry, pre = load_trained(model_dir)
         prof = entry.profile
+        trained = list(prof.modalities)
+        names = trained if modalities is None else check_modalities(
+            modalities, available=trained, where=f"the model in {model_dir}")
         sets = read_sets(data)
     else:
         sets = read_sets(data)
@@ -154,22 +176,35 @@ def evaluate_folder(model_dir, data, *, model: str | None = None, profile: str =
         if "train" not in sets:
             raise ValueError(f"{data}: needs train.npz to fit the preprocessing for {model!r}")
         any_set = next(iter(sets.values()))
+        names = choose_modalities(modalities, sets["train"], f"the training set of {data}")
+        if model == "templates":
+            if modalities is None:
+                names = [n for n in names if n in ("visual", "tactile")]
+            elif set(names) - {"visual", "tactile"}:
+                raise ValueError("--modalities: the templates control compares visual and tactile "
+                                 f"only, got {', '.join(names)}")
+        prof = replace(prof, modalities=layer_sizes(names))
         entry = make_entry(model, prof, seed, any_set.visual.shape[1:])
         if entry.trainable:
             raise ValueError(f"model {model!r} must be trained first: 'multipred train'")
-        pre = Preprocessor().fit(sets["train"])
+        pre = Preprocessor(modalities=names).fit(sets["train"])
     tests = {n: s for n, s in sets.items() if n != "train"} or sets
     notes = data_notes(sets, tests)
-    inputs = {n: {m: v for m, v in pre.transform(s).items() if m in prof.modalities}
-              for n, s in tests.items()}
+    for n, s in tests.items():
+        lacking = [m for m in names if m not in present(s)]
+        if lacking:
+            raise ValueError(f"--data {data}: set {n!r} has no {', '.join(lacking)}, which the "
+                             f"evaluation needs (it has {', '.join(present(s))})")
+    inputs = {n: pre.transform(s, names) for n, s in tests.items()}
     for n, x in inputs.items():
         if len(next(iter(x.values()))) < 3:
             raise ValueError(f"test set {n!r} has fewer than 3 samples; RSA needs at least 3")
     poses = {n: np.asarray(s.poses, np.float64) for n, s in tests.items()}
     suite = "sim" if {"test2", "test3"} <= set(tests) else "physical"
-    metrics, _ = evaluate_model(entry, inputs, poses, prof, suite)
+    metrics, _ = evaluate_model(entry, inputs, poses, prof, suite, modalities=names)
     return {"model": entry.name, "sets": {n: len(s) for n, s in tests.items()},
-            "conditions": list(CONDITIONS), "notes": notes, **metrics}
+            "modalities": names, "conditions": list(conditions(names)), "notes": notes,
+            **metrics}
 
 
 def data_notes(sets: dict, tests: dict) -> list[str]:

@@ -151,7 +151,7 @@ def make_eval(folder: Path, paths: dict, *, model: str, profile: Profile, seed: 
     metrics, arrays = evaluate_model(entry, tests, poses, profile, suite)
     save_npz(folder / "arrays.npz", arrays, {"format": "multipred.eval", "format_version": 1})
     (folder / "metrics.json").write_text(json.dumps(metrics, indent=1))
-    both = metrics["rsa"]["both"]["pooled"]
+    both = next(iter(metrics["rsa"].values()))["pooled"]  # every modality present
     return {"mean_rho": round(both["mean_rho"], 4),
             "significant": round(both["fraction_significant"], 4)}
 
