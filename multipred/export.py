@@ -4,8 +4,9 @@ The file is an ``.npz`` (no pickle, atomic write) of format ``"multipred.Runtime
 weights ``W_<i>_<l>`` and ``Wz_<i>`` in the storage dtype (float16 halves the file; the runtime
 computes in float32), the amortised map's ``A_*`` arrays in the same dtype, and a JSON header
 with the layer sizes, input widths, cause learning rates, ``cause_init``, the activation slope,
-the authors' stopping criteria resolved for this model, the preprocessing (the training set's
-tactile min-max scaler and the image shape) and where the model came from.
+the authors' stopping criteria resolved for this model, the preprocessing of every modality
+(its kind and fitted state: image shape, the training set's min-max scaler, the sensor's range;
+the visual and tactile entries also under their version-1 keys) and where the model came from.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ from multipred._io import save_npz
 from multipred.runtime import FORMAT, FORMAT_VERSION, STORAGE_DTYPES
 
 
-def export_model(net, path, *, preprocessor=None, dtype="float16", source=None) -> Path:
+def export_model(net, path, *, preprocessor=None, dtype="float16", source=None,
+                 modalities=None) -> Path:
     """Write ``net`` (and its preprocessing) to ``path`` for :func:`multipred.runtime.load`.
 
     Parameters
@@ -34,6 +36,10 @@ def export_model(net, path, *, preprocessor=None, dtype="float16", source=None) 
         Storage dtype of the weights and the amortised map.
     source : str, optional
         Recorded in the header (e.g. the model's path).
+    modalities : sequence of str, optional
+        The modalities the file carries (default: all of the model's). A strict subset gives
+        the model with the others absent, as under drop-out, and carries no amortised guess
+        (it maps every modality's layers together).
 
     Returns
     -------
@@ -51,27 +57,40 @@ def export_model(net, path, *, preprocessor=None, dtype="float16", source=None) 
     net._checked_weights()
     dt = np.dtype(dtype)
     names = list(net.modalities)
+    if modalities is not None:
+        from multipred.data.modalities import check_modalities
+
+        names = [m for m in names if m in check_modalities(
+            modalities, available=names, where="the model", option="modalities")]
+    full = names == list(net.modalities)
     arrays = {}
     for i, m in enumerate(names):
         for l, W in enumerate(net.weights[m]):
             arrays[f"W_{i}_{l}"] = _cast(W, dt, f"weights[{m!r}][{l}]")
         arrays[f"Wz_{i}"] = _cast(net.latent_weights[m], dt, f"latent_weights[{m!r}]")
     amort = None
-    if net.amortiser_ is not None:
+    if net.amortiser_ is not None and full:
         amort, a_arrays = amortiser_arrays(net.amortiser_)
         arrays.update({k: _cast(v, dt, f"amortiser array {k}") for k, v in a_arrays.items()})
     pre = None
     if preprocessor is not None:
-        preprocessor._check_fitted()
-        pre = {"tactile_min": [float(v) for v in preprocessor.tactile_min_],
-               "tactile_max": [float(v) for v in preprocessor.tactile_max_],
-               "image_shape": list(preprocessor.image_shape_), "eye": preprocessor.eye}
+        state = preprocessor.to_dict()  # fitted states by modality (checks it is fitted)
+        if not state["fitted"]:
+            preprocessor._check_fitted()
+        lacking = [m for m in names if m not in state["modalities"]]
+        if lacking:
+            raise ValueError(f"preprocessor holds no preprocessing of {', '.join(lacking)}, "
+                             f"which the model takes (it has {', '.join(state['modalities'])})")
+        pre = {k: state[k] for k in ("tactile_min", "tactile_max", "image_shape") if k in state}
+        pre["eye"] = preprocessor.eye
+        pre["modalities"] = {m: state["modalities"][m] for m in names}
     crit = criteria(net, "reference")
     header = {"format": FORMAT, "format_version": FORMAT_VERSION, "dtype": dt.name,
               "modality_order": names,
-              "modalities": {m: list(s) for m, s in net.modalities.items()},
-              "latent": net.latent, "input_dims": dict(net.input_dims_),
-              "cause_lr": dict(net._cause_lr), "cause_init": net.cause_init,
+              "modalities": {m: list(net.modalities[m]) for m in names},
+              "latent": net.latent, "input_dims": {m: net.input_dims_[m] for m in names},
+              "cause_lr": {k: v for k, v in net._cause_lr.items() if k in names or k == "latent"},
+              "cause_init": net.cause_init,
               "slope": float(net._slope), "criteria": {m: [float(v) for v in crit[m]]
                                                        for m in names},
               "preprocessing": pre, "amortiser": amort,

@@ -29,13 +29,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from multipred._io import FileFormatError, load_npz
+from multipred._kinds import bounded_input, image_input, range_input
 from multipred._validation import check_image_shape
 from multipred.analysis.viewcells import ViewCellEvent, ViewCellMemory
 from multipred.pcn import _numpy_ops as _np_ops
 from multipred.pcn.amortiser import amortiser_from_arrays
 
 FORMAT = "multipred.Runtime"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the preprocessing of every modality (files of version 1 load)
 #: the inputs' storage dtypes an exported file may use
 STORAGE_DTYPES = ("float16", "float32")
 
@@ -141,28 +142,38 @@ class LocaliserBase:
     def preprocess(self, sample) -> dict:
         """Raw sensor values -> model input, with the stored preprocessing.
 
-        ``"visual"``: a uint8 image ``(H, W, 3)`` (or its flattening) -> float32 in [0, 1];
-        ``"tactile"``: the raw 72-vector -> the training set's min-max scaling. Other
-        modalities pass unchanged.
+        Each modality by its kind (:mod:`multipred._kinds`): an ``image`` (``"visual"``) is a
+        uint8 frame ``(H, W, 3)`` (or its flattening) -> float32 in [0, 1]; a ``bounded``
+        vector (``"tactile"``, the raw 72 values) -> the training set's min-max scaling; a
+        ``range`` vector (``"range"``, 9 distances in metres) -> clipped to the sensor's range
+        and scaled to [0, 1]. Modalities without stored preprocessing pass unchanged.
         """
         pre = self._spec.get("preprocessing")
         if pre is None:
             raise ValueError("raw=True needs the preprocessing, which this model does not hold "
                              "(export a trained-model folder, or give preprocessed input)")
+        states = pre.get("modalities")
+        if states is None:  # the two senses' entries of older callers
+            states = {"visual": {"kind": "image", "shape": pre["image_shape"]},
+                      "tactile": {"kind": "bounded", "min": pre["tactile_min"],
+                                  "max": pre["tactile_max"]}}
         out = {}
         for m, v in sample.items():
             a = np.asarray(v)
-            if m == "visual":
-                a = _raw_image(a, pre["image_shape"]).astype(np.float32) / np.float32(255.0)
-            elif m == "tactile":
-                lo, hi = pre["tactile_min"], pre["tactile_max"]
+            state = states.get(m)
+            if state is None:
+                out[m] = a
+            elif state["kind"] == "image":
+                out[m] = image_input(_raw_image(a, state["shape"], f"sample[{m!r}]")[None])[0]
+            else:
+                lo = state["min"]
                 t = a.reshape(-1).astype(np.float64)
-                if t.shape != lo.shape:
-                    raise ValueError(f"sample['tactile'] must hold {lo.shape[0]} raw values, "
-                                     f"got shape {a.shape}")
-                span = hi - lo
-                a = ((t - lo) / np.where(span > 0, span, 1.0)).astype(np.float32)
-            out[m] = a
+                width = self._spec["input_dims"].get(m, t.size)
+                if t.size != width or (np.ndim(lo) and t.shape != np.shape(lo)):
+                    raise ValueError(f"sample[{m!r}] must hold {width} raw values, got shape "
+                                     f"{a.shape}")
+                scale = bounded_input if state["kind"] == "bounded" else range_input
+                out[m] = scale(t[None], lo, state["max"])[0]
         return out
 
     def _check_sample(self, sample):
@@ -284,14 +295,14 @@ class LocaliserBase:
         raise NotImplementedError
 
 
-def _raw_image(a, shape) -> np.ndarray:
+def _raw_image(a, shape, name="sample['visual']") -> np.ndarray:
     """One raw frame, checked against the stored ``(height, width, channels)``, flattened."""
     if a.ndim == 4 and a.shape[0] == 1:
         a = a[0]
     if a.ndim == 3:
-        check_image_shape(a.shape, shape, "sample['visual']")
+        check_image_shape(a.shape, shape, name)
     elif a.ndim != 1:
-        raise ValueError(f"sample['visual'] must be one raw image of shape {tuple(shape)} "
+        raise ValueError(f"{name} must be one raw image of shape {tuple(shape)} "
                          f"(height, width, channels) or its flattening, got shape {a.shape}")
     return a.reshape(-1)
 
@@ -477,7 +488,9 @@ def read_spec(path) -> dict:
         amort, {k: a for k, a in arrays.items() if k.startswith("A_")}, sizes, latent, dims,
         where=str(path))
     spec["preprocessing"] = None
-    if pre is not None:
+    if pre is not None and "modalities" in pre:
+        spec["preprocessing"] = _read_preprocessing(pre, dims, path)
+    elif pre is not None:
         try:
             lo = np.asarray(pre["tactile_min"], np.float64)
             hi = np.asarray(pre["tactile_max"], np.float64)
@@ -491,8 +504,47 @@ def read_spec(path) -> dict:
         if len(shape) != 3 or ("visual" in dims and int(np.prod(shape)) != dims["visual"]):
             raise FileFormatError(f"{path}: preprocessing image_shape {shape} is not a "
                                   "(height, width, channels) matching the visual input width")
-        spec["preprocessing"] = {"tactile_min": lo, "tactile_max": hi, "image_shape": shape}
+        spec["preprocessing"] = {"tactile_min": lo, "tactile_max": hi, "image_shape": shape,
+                                 "modalities": {
+                                     "visual": {"kind": "image", "shape": shape},
+                                     "tactile": {"kind": "bounded", "min": lo, "max": hi}}}
     return spec
+
+
+def _read_preprocessing(pre, dims, path) -> dict:
+    """The per-modality preprocessing of a version-2 file, checked against the input widths."""
+    out = {"modalities": {}}
+    try:
+        items = dict(pre["modalities"]).items()
+        for m, s in items:
+            kind = str(s["kind"])
+            if kind == "image":
+                shape = tuple(int(v) for v in s["shape"])
+                ok = len(shape) == 3 and (m not in dims or int(np.prod(shape)) == dims[m])
+                state = {"kind": kind, "shape": shape}
+            elif kind in ("bounded", "range"):
+                lo = np.asarray(s["min"], np.float64)
+                hi = np.asarray(s["max"], np.float64)
+                ok = lo.shape == hi.shape and lo.ndim == (1 if kind == "bounded" else 0) and \
+                    bool(np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))) and \
+                    bool(np.all(hi >= lo) if kind == "bounded" else hi > lo) and \
+                    (kind == "range" or m not in dims or lo.shape[0] == dims[m])
+                state = {"kind": kind, "min": lo if kind == "bounded" else float(lo),
+                         "max": hi if kind == "bounded" else float(hi)}
+            else:
+                ok, state = False, None
+            if not ok:
+                raise FileFormatError(f"{path}: the preprocessing of {m!r} ({kind}) is "
+                                      "malformed or does not match the model's input width")
+            out["modalities"][str(m)] = state
+    except (KeyError, TypeError, ValueError) as exc:
+        raise FileFormatError(f"{path}: preprocessing is malformed ({exc!r})") from exc
+    states = out["modalities"]
+    if "visual" in states:
+        out["image_shape"] = states["visual"]["shape"]
+    if "tactile" in states:
+        out["tactile_min"], out["tactile_max"] = states["tactile"]["min"], states["tactile"]["max"]
+    return out
 
 
 def load(path, threshold=None, warm_start=True, amortised=True, max_iter=500,

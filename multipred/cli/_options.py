@@ -39,7 +39,13 @@ def check_sets_fit_model(sets: dict, spec: dict, data) -> None:
                          "file), so it cannot take the raw data of --data; export a "
                          "trained-model folder instead")
     for name, ds in sets.items():
-        check_image_shape(ds.image_shape, pre["image_shape"], f"--data {data}: set {name!r}")
+        for m, state in (pre.get("modalities") or {"visual": {"kind": "image", "shape":
+                                                               pre["image_shape"]}}).items():
+            raw = getattr(ds, m, None)
+            if state["kind"] == "image" and raw is not None:
+                check_image_shape(raw.shape[1:], state["shape"],
+                                  f"--data {data}: set {name!r}" + ("" if m == "visual"
+                                                                    else f" ({m})"))
 
 
 def check_seeds(seed, seeds=None) -> None:

@@ -7,7 +7,8 @@ from pathlib import Path
 HELP = "score a trained model (or the random / template controls) on test sets"
 DESCRIPTION = (
     "Compute the paper's measures on every test set of DATA: rowwise RSA between the "
-    "representation and pose RDMs under both modalities, vision only and touch only, and the "
+    "representation and pose RDMs under every drop-out condition (every non-empty subset of the "
+    "modalities; for vision and touch: both, vision only, touch only), and the "
     "reconstruction error of each modality; for a suite with test sets 2 and 3 also the ROC and "
     "the view-cell memory. Prints a table and optionally writes the metrics as JSON.")
 
@@ -20,6 +21,10 @@ def add_arguments(p):
     p.add_argument("--data", required=True, help="data folder (test1.npz, ...) or one .npz file")
     p.add_argument("--out", default=None, help="write the metrics to this JSON file")
     p.add_argument("--seed", type=int, default=0, help="seed of the random control")
+    p.add_argument("--modalities", nargs="+", default=None, metavar="NAME",
+                   help="the senses to evaluate, by name; the drop-out conditions are their "
+                        "non-empty subsets. Default: every sense the model was trained on (for "
+                        "a control, every sense in the data except the right eye)")
 
 
 def run(args) -> int:
@@ -33,7 +38,8 @@ def run(args) -> int:
     if args.out is not None:
         out = check_file_output(args.out, command="evaluate", inputs=[args.data, args.model_dir])
     with writing(Path("." if out is None else out.parent), lock=False):
-        res = evaluate_folder(args.model_dir, args.data, model=args.control, seed=args.seed)
+        res = evaluate_folder(args.model_dir, args.data, model=args.control, seed=args.seed,
+                              modalities=args.modalities)
         _print(res)
         if out is not None:
             write_json(out, {JSON_MARK: "multipred evaluate", **res})

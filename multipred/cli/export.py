@@ -18,6 +18,10 @@ def add_arguments(p):
                    help="storage dtype of the weights (the runtime computes in float32)")
     p.add_argument("--amortise", metavar="DATA", default=None,
                    help="fit the amortised guess anew on the training set of this data folder")
+    p.add_argument("--modalities", nargs="+", default=None, metavar="NAME",
+                   help="the senses the file carries, by name (default: every one the model was "
+                        "trained on); a subset is the model with the others absent and carries "
+                        "no amortised guess")
     p.add_argument("--amortise-samples", type=int, default=None,
                    help="fit it on this many evenly spaced training samples (default: all)")
 
@@ -40,6 +44,16 @@ def _export(args, out) -> int:
     from multipred.export import export_model, load_for_export
 
     net, pre = load_for_export(args.model)
+    subset = False
+    if args.modalities is not None:
+        from multipred.data.modalities import check_modalities
+
+        names = check_modalities(args.modalities, available=list(net.modalities),
+                                 where=f"the model {args.model}")
+        subset = set(names) != set(net.modalities)
+        if subset and args.amortise is not None:
+            raise ValueError("--amortise fits a guess for every modality of the model; it "
+                             "cannot go with --modalities naming a subset")
     if args.amortise is not None:
         from multipred.data import Preprocessor, read_sets
 
@@ -57,9 +71,10 @@ def _export(args, out) -> int:
     if pre is None:
         print("note: no preprocessing in the file (MODEL is not a trained-model folder); the "
               "runtime then takes preprocessed input only")
-    if net.amortiser_ is None:
+    if net.amortiser_ is None or subset:
         print("note: no amortised guess in the file; localise it with --no-amortised "
               "(or export with --amortise DATA)")
-    out = export_model(net, out, preprocessor=pre, dtype=args.dtype, source=args.model)
+    out = export_model(net, out, preprocessor=pre, dtype=args.dtype, source=args.model,
+                       modalities=args.modalities)
     print(f"exported {args.model} -> {out} ({out.stat().st_size / 1e6:.1f} MB, {args.dtype})")
     return 0

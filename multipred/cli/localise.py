@@ -26,7 +26,10 @@ def add_arguments(p):
                    help="'reference' (the authors' criteria) or one number for every layer")
     p.add_argument("--no-warm-start", action="store_true", help="start every sample afresh")
     p.add_argument("--no-amortised", action="store_true", help="do not use the amortised guess")
-    p.add_argument("--drop", choices=["visual", "tactile"], default=None,
+    p.add_argument("--modalities", nargs="+", default=None, metavar="NAME",
+                   help="the senses fed to the model, by name (default: every one it was "
+                        "trained on); the others are left out, as under sensor drop-out")
+    p.add_argument("--drop", choices=["visual", "tactile", "range"], default=None,
                    help="leave this modality out (sensor drop-out)")
     p.add_argument("--events", type=int, default=20, help="re-localisation events to list")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -47,6 +50,7 @@ def run(args) -> int:
                          "(or export it with --amortise DATA)")
     sets = read_sets(args.data)
     check_sets_fit_model(sets, spec, args.data)
+    fields = _fields(args, spec, sets)
     loc = Localiser(spec, threshold=args.threshold, warm_start=not args.no_warm_start,
                     amortised=not args.no_amortised, max_iter=args.max_iter, tol=tol)
     if args.sets is None:
@@ -65,9 +69,7 @@ def run(args) -> int:
     for s in names:
         ds = sets[s]
         for i in range(len(ds)):
-            sample = {"visual": ds.visual[i], "tactile": ds.tactile[i]}
-            if args.drop:
-                sample.pop(args.drop)
+            sample = {m: getattr(ds, f)[i] for m, f in fields.items()}
             r = loc.step(sample, pose=ds.poses[i], raw=True)
             owner.append((s, i))
             lat.append(r.latency)
@@ -98,3 +100,23 @@ def run(args) -> int:
                  for b in range(len(names)) if a != b and C[a, b]]
         print("across sets: " + (", ".join(pairs) if pairs else "none"))
     return 0
+
+
+def _fields(args, spec, sets) -> dict:
+    """Modality -> Dataset field of the senses fed to the model, refused by name."""
+    from multipred.data.modalities import check_modalities, get_modality, present
+
+    trained = list(spec["modalities"])
+    names = trained if args.modalities is None else check_modalities(
+        args.modalities, available=trained, where=f"--model {args.model}")
+    if args.drop:
+        if args.drop not in names:
+            raise ValueError(f"--drop {args.drop}: the model is fed {', '.join(names)} only")
+        names = [m for m in names if m != args.drop]
+        if not names:
+            raise ValueError(f"--drop {args.drop} leaves no modality to feed the model")
+    for set_name, ds in sets.items():
+        check_modalities(names, available=present(ds), where=f"--data set {set_name!r}",
+                         option="the model's modalities" if args.modalities is None
+                         else "--modalities")
+    return {m: get_modality(m).field for m in names}

@@ -39,6 +39,11 @@ def add_arguments(p):
                    help="override the profile's data scale (fraction of the paper's counts)")
     p.add_argument("--epochs", type=int, default=None,
                    help="override the training epochs of every model")
+    p.add_argument("--modalities", nargs="+", default=None, metavar="NAME",
+                   help="the senses the models use, by name (visual, tactile, range, "
+                        "visual_right); default: the paper's visual and tactile, since this "
+                        "command reproduces the paper (the paper's claims are judged only for "
+                        "that pair)")
     p.add_argument("--quiet", action="store_true", help="no progress bars or stage lines")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="run independent stages (seeds x models) at the same time on a Dask "
@@ -67,14 +72,18 @@ def run(args) -> int:
         from multipred.experiments.dask_engine import _distributed
 
         _distributed()  # fail now, in one line naming the extra, not after simulating
+    if args.modalities is not None:
+        from multipred.data.modalities import check_modalities
+
+        check_modalities(args.modalities)
     if args.data is not None:
-        _check_data(args.data)
+        _check_data(args.data, args.modalities)
     out = check_folder_output(args.out, command="reproduce", inputs=[args.data], owned=_a_run)
     with writing(out, lock=False):  # the stage cache locks each stage itself
         res = reproduce(args.suite, args.profile, out, seed=args.seed, seeds=args.seeds,
                         data=args.data, models=args.models, scale=args.scale,
                         epochs=args.epochs, quiet=args.quiet, workers=args.workers,
-                        scheduler=args.scheduler,
+                        scheduler=args.scheduler, modalities=args.modalities,
                         command=shlex.join(["multipred", *getattr(args, "_argv",
                                                                   ["reproduce"])]))
         if (out / "metrics.json").is_file() and (out / "report.md").is_file():
@@ -96,7 +105,7 @@ def run(args) -> int:
     return 0
 
 
-def _check_data(data) -> None:
+def _check_data(data, modalities=None) -> None:
     """``--data`` must be a folder of sets (any layout ``train`` and ``evaluate`` read) holding
     a training set and at least one test set; checked before anything is written."""
     from multipred.data import load_suite
@@ -111,6 +120,11 @@ def _check_data(data) -> None:
     if "train" not in sets or len(sets) < 2:
         raise ValueError(f"--data {path} holds the sets {list(sets)}; reproduce needs 'train' "
                          "and at least one test set")
+    if modalities is not None:
+        from multipred.data.modalities import check_modalities, present
+
+        for name, ds in sets.items():
+            check_modalities(modalities, available=present(ds), where=f"--data set {name!r}")
 
 
 def _a_run(folder: Path, record) -> bool:

@@ -22,6 +22,10 @@ def add_arguments(p):
     p.add_argument("--profile", choices=sorted(PROFILES), default="quick",
                    help="training settings: 'quick' (few epochs) or 'paper' (200 epochs)")
     p.add_argument("--epochs", type=int, default=None, help="override the profile's epochs")
+    p.add_argument("--modalities", nargs="+", default=None, metavar="NAME",
+                   help="the senses to train on, by name (visual, tactile, range, "
+                        "visual_right); default: every one the training set holds except the "
+                        "right eye (visual, tactile and, when recorded, range)")
     p.add_argument("--seed", type=int, default=0, help="seed of the model")
     p.add_argument("--no-amortise", dest="amortise", action="store_false",
                    help="MultiPredNet: do not fit the amortised first guess that the online "
@@ -49,7 +53,8 @@ def run(args) -> int:
     with writing(out):
         out = train_model(args.model, args.data, out, profile=args.profile, seed=args.seed,
                           epochs=args.epochs, resume=args.resume, amortise=args.amortise,
-                          amortise_samples=args.amortise_samples)
+                          amortise_samples=args.amortise_samples,
+                          modalities=args.modalities)
     print(f"trained {args.model}; saved in {out}")
     return 0
 

@@ -77,7 +77,7 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
               seed: int = 0, seeds=None, data: str | Path | None = None, models=None,
               scale: float | None = None, epochs: int | None = None,
               quiet: bool = False, command: str | None = None, workers: int | None = None,
-              scheduler: str | None = None) -> RunResult:
+              scheduler: str | None = None, modalities=None) -> RunResult:
     """Run the paper's experiments end to end and write ``out/report.md``.
 
     Parameters
@@ -114,6 +114,9 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
     scheduler : str, optional
         Address of an existing Dask scheduler (``tcp://HOST:PORT``) to run the stages on; its
         workers need multipred installed and ``out`` on a shared filesystem.
+    modalities : sequence of str, optional
+        The senses the models use (:mod:`multipred.data.modalities`), with the registry's layer
+        sizes; by default the profile's, the paper's ``visual`` and ``tactile``.
     """
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; choose one of {list(SUITES)}")
@@ -122,6 +125,12 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
     seeds = _check_seeds(seed, seeds)
     prof = get_profile(profile) if isinstance(profile, str) else profile
     prof = prof.with_overrides(scale=scale, epochs=epochs)
+    if modalities is not None:
+        from dataclasses import replace
+
+        from multipred.data.modalities import check_modalities, layer_sizes
+
+        prof = replace(prof, modalities=layer_sizes(check_modalities(modalities)))
     models = list(prof.models if models is None else models)
     for m in models:
         if m not in MODEL_NAMES:

@@ -71,8 +71,12 @@ def test_names_of(sets: dict) -> list:
 
 
 def _inputs(pre, ds, prof: Profile) -> dict:
-    x = pre.transform(ds)
-    return {m: x[m] for m in prof.modalities}
+    fitted = pre.fitted_modalities()
+    lacking = [m for m in prof.modalities if m not in fitted]
+    if lacking:
+        raise ValueError(f"the modalities {', '.join(lacking)} are not in the training set "
+                         f"{ds.meta.get('set', '')!r} (it has {', '.join(fitted)})")
+    return pre.transform(ds, list(prof.modalities))
 
 
 def _prepared(paths: dict, prof: Profile):
@@ -148,7 +152,10 @@ def make_eval(folder: Path, paths: dict, *, model: str, profile: Profile, seed: 
     entry = make_entry(model, profile, seed, tuple(sets["train"].visual.shape[1:]))
     if entry.trainable:
         entry.load(paths[f"train-{model}"])
-    metrics, arrays = evaluate_model(entry, tests, poses, profile, suite)
+    names = list(profile.modalities)
+    if model == "templates":  # template matching compares images and whiskers only
+        names = [m for m in names if m in ("visual", "tactile")]
+    metrics, arrays = evaluate_model(entry, tests, poses, profile, suite, modalities=names)
     save_npz(folder / "arrays.npz", arrays, {"format": "multipred.eval", "format_version": 1})
     (folder / "metrics.json").write_text(json.dumps(metrics, indent=1))
     both = next(iter(metrics["rsa"].values()))["pooled"]  # every modality present
