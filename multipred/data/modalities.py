@@ -98,9 +98,11 @@ def check_modalities(names: Iterable[str], *, available: Iterable[str] | None = 
     return names
 
 
-def layer_sizes(names: Iterable[str]) -> dict:
-    """The profile's ``modalities`` dict (name -> hidden sizes) for ``names``, in their order."""
-    return {n: list(get_modality(n).layers) for n in names}
+def layer_sizes(names: Iterable[str], given: dict | None = None) -> dict:
+    """The profile's ``modalities`` dict (name -> hidden sizes) for ``names``, in their order:
+    the sizes in ``given`` (a profile's own) where it has them, else the registry's."""
+    given = given or {}
+    return {n: list(given[n]) if n in given else list(get_modality(n).layers) for n in names}
 
 
 def range_limits(dataset) -> tuple[float, float]:

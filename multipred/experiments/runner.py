@@ -130,7 +130,7 @@ def reproduce(suite: str = "sim", profile: str | Profile = "quick", out="runs/qu
 
         from multipred.data.modalities import check_modalities, layer_sizes
 
-        prof = replace(prof, modalities=layer_sizes(check_modalities(modalities)))
+        prof = replace(prof, modalities=layer_sizes(check_modalities(modalities), prof.modalities))
     models = list(prof.models if models is None else models)
     for m in models:
         if m not in MODEL_NAMES:

@@ -77,7 +77,7 @@ def train_model(model: str, data, out, *, profile: str = "quick", seed: int = 0,
     if train is None:
         raise ValueError(f"{data}: no training set (train.npz) among {sorted(sets)}")
     names = choose_modalities(modalities, train, f"the training set of {data}")
-    prof = replace(prof, modalities=layer_sizes(names))
+    prof = replace(prof, modalities=layer_sizes(names, prof.modalities))
     entry = make_entry(model, prof, seed, train.visual.shape[1:])
     if not entry.trainable:
         raise ValueError(f"model {model!r} has nothing to train; use 'multipred evaluate' directly")
@@ -183,7 +183,7 @@ def evaluate_folder(model_dir, data, *, model: str | None = None, profile: str =
             elif set(names) - {"visual", "tactile"}:
                 raise ValueError("--modalities: the templates control compares visual and tactile "
                                  f"only, got {', '.join(names)}")
-        prof = replace(prof, modalities=layer_sizes(names))
+        prof = replace(prof, modalities=layer_sizes(names, prof.modalities))
         entry = make_entry(model, prof, seed, any_set.visual.shape[1:])
         if entry.trainable:
             raise ValueError(f"model {model!r} must be trained first: 'multipred train'")
