@@ -57,7 +57,7 @@ class OnlineLocaliser(LocaliserBase):
     tol : "reference", float or dict
         Early stopping, as for :meth:`MultiPredNet.transform`.
     preprocessor : multipred.data.Preprocessor, optional
-        Enables ``step(..., raw=True)`` (raw uint8 image, raw tactile vector).
+        Enables ``step(..., raw=True)`` (raw uint8 image, raw tactile vector, raw ranges).
     """
 
     def __init__(self, net, threshold=None, warm_start=True, amortised=True, max_iter=500,
@@ -73,7 +73,8 @@ class OnlineLocaliser(LocaliserBase):
             preprocessor._check_fitted()
             pre = {"tactile_min": preprocessor.tactile_min_,
                    "tactile_max": preprocessor.tactile_max_,
-                   "image_shape": preprocessor.image_shape_}
+                   "image_shape": preprocessor.image_shape_,
+                   "modalities": dict(preprocessor.states_)}  # every sense's, by kind
         spec = {"modalities": net.modalities, "latent": net.latent,
                 "input_dims": dict(net.input_dims_), "cause_init": net.cause_init,
                 "cause_lr": dict(net._cause_lr), "slope": net._slope, "criteria": self._crit,

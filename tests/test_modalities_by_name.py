@@ -211,3 +211,21 @@ def test_every_modalities_refusal_names_the_modality(three_model, capsys):
                            "visual"], "names visual more than once")
     refused(main, capsys, ["evaluate", "--control", "templates", "--data", data,
                            "--modalities", "visual", "range"], "compares visual and tactile")
+
+
+def test_the_online_localiser_applies_every_senses_preprocessing():
+    from multipred.online import OnlineLocaliser
+    from multipred.pcn import MultiPredNet
+
+    ds = three_set(0, limits=(0.05, 0.25))
+    pre = Preprocessor().fit(ds)
+    x = pre.transform(ds)
+    net = MultiPredNet(modalities={"visual": [6, 3], "tactile": [6, 3], "range": [4, 2]},
+                       latent=3, seed=0)
+    net.fit(x, epochs=1, progress=False)
+    loc = OnlineLocaliser(net, preprocessor=pre, amortised=False, max_iter=5)
+    raw = {"visual": ds.visual[2], "tactile": ds.tactile[2], "range": ds.range[2]}
+    got = loc.preprocess(raw)
+    for m in raw:
+        np.testing.assert_allclose(got[m], x[m][2], rtol=1e-6, atol=1e-7, err_msg=m)
+    assert np.all(np.isfinite(loc.step({"range": raw["range"]}, raw=True).z))
