@@ -229,3 +229,27 @@ def test_the_online_localiser_applies_every_senses_preprocessing():
     for m in raw:
         np.testing.assert_allclose(got[m], x[m][2], rtol=1e-6, atol=1e-7, err_msg=m)
     assert np.all(np.isfinite(loc.step({"range": raw["range"]}, raw=True).z))
+
+
+def test_a_three_sense_run_writes_its_report_with_every_condition(tmp_path):
+    from dataclasses import replace
+
+    from multipred.experiments import reproduce
+    from multipred.experiments.profiles import QUICK
+
+    data = tmp_path / "data"
+    data.mkdir()
+    for i, name in enumerate(("train", "test1", "test2")):
+        three_set(i, n=N if name == "train" else 6).save(data / f"{name}.npz")
+    prof = replace(QUICK, modalities={"visual": [6, 3], "tactile": [6, 3]}, latent=3,
+                   pcn={**QUICK.pcn, "epochs": 1, "max_iter": 10}, n_thresholds=20)
+    res = reproduce("physical", prof, tmp_path / "run", data=data, quiet=True,
+                    models=["multipred", "random"],
+                    modalities=["visual", "tactile", "range"])
+    models = res.metrics["models"]
+    assert tuple(models["multipred"]["rsa"]) == THREE == tuple(models["random"]["rsa"])
+    report = res.report.read_text()
+    assert "| visual + tactile + range | MultiPredNet |" in report
+    assert "| tactile + range | MultiPredNet |" in report
+    claims = res.metrics["claims"].values()
+    assert all(c["reproduced"] is None for c in claims)  # the paper's claims: not tested

@@ -56,6 +56,15 @@ class FigureInputs:
         """The condition with every modality present (``"both"`` for the paper's senses)."""
         return self.conditions[0]
 
+    def full_of(self, model: str) -> str:
+        """``model``'s own condition with every modality it was evaluated on present."""
+        own = ((self.metrics.get("models") or {}).get(model) or {}).get("rsa") or {}
+        return next(iter(own), self.full)
+
+    def has(self, model: str, cond: str) -> bool:
+        """``model`` was evaluated under ``cond``."""
+        return f"rho/{self.tests[0]}/{cond}" in self.arrays[model]
+
     def pooled(self, model: str, kind: str, cond: str) -> np.ndarray:
         """``kind/<set>/cond`` arrays of ``model`` concatenated over the test sets."""
         return np.concatenate([self.arrays[model][f"{kind}/{t}/{cond}"] for t in self.tests])
@@ -66,7 +75,7 @@ class FigureInputs:
     @property
     def generative(self) -> list:
         first = self.tests[0]
-        return [m for m in self.models if f"mse/{first}/{self.full}/visual" in self.arrays[m]]
+        return [m for m in self.models if f"mse/{first}/{self.full_of(m)}/visual" in self.arrays[m]]
 
 
 def load_eval_arrays(eval_dirs: dict) -> dict:
@@ -127,7 +136,8 @@ def fig_rdms(fi: FigureInputs, set_name: str | None = None):
     from multipred.analysis import pose_rdm
 
     set_name = set_name or fi.tests[0]
-    rdms = {LABELS.get(m, m): fi.arrays[m][f"rdm/{set_name}/{fi.full}"] for m in fi.models}
+    rdms = {LABELS.get(m, m): fi.arrays[m][f"rdm/{set_name}/{fi.full_of(m)}"]
+            for m in fi.models}
     rdms["pose"] = pose_rdm(fi.sets[set_name].poses)
     fig = plots.plot_rdms(rdms, max_samples=100)
     return fig, (f"RDMs of test set {set_name} (first 100 samples at most) for every model and "
@@ -145,14 +155,15 @@ def fig_rsa_conditions(fi: FigureInputs):
     from multipred import plots
 
     crit, crit_total = _rho_critical(fi), _total_rho_critical(fi)
-    fig = _figure((13, 10))
     conds = fi.conditions
+    fig = _figure((max(13, 4.3 * len(conds)), 10))
     axes = fig.subplots(3, len(conds), height_ratios=(1, 1, 1.25), squeeze=False)
-    colours = fi.colours(fi.models)
     for j, cond in enumerate(conds):
-        rhos = {LABELS.get(m, m): fi.pooled(m, "rho", cond) for m in fi.models}
+        here = [m for m in fi.models if fi.has(m, cond)]
+        colours = fi.colours(here)
+        rhos = {LABELS.get(m, m): fi.pooled(m, "rho", cond) for m in here}
         sig = {LABELS.get(m, m): (fi.pooled(m, "p", cond) < fi.alpha)
-               & (fi.pooled(m, "rho", cond) > 0) for m in fi.models}
+               & (fi.pooled(m, "rho", cond) > 0) for m in here}
         plots.plot_rho_traces(rhos, rho_critical=crit, ax=axes[0, j], colors=colours)
         plots.plot_cumulative_significant(sig, ax=axes[1, j], colors=colours)
         box = axes[2, j]
@@ -161,7 +172,7 @@ def fig_rsa_conditions(fi: FigureInputs):
             label.set(rotation=35, ha="right", rotation_mode="anchor", fontsize=8)
         for ax in (axes[0, j], box):
             ax.axhline(crit_total, color="g", linestyle=":", lw=1.2)
-        axes[0, j].set_title(COND_TITLE[cond])
+        axes[0, j].set_title(COND_TITLE.get(cond, cond.replace("+", " + ")))
     return fig, ("Per-sample Spearman rho over all test sets, the cumulative count of "
                  "significant samples, and box plots, with both modalities, vision only and "
                  f"touch only; green dashed line: p < {fi.alpha} at a test set's n (the per-set "
@@ -175,7 +186,7 @@ def fig_rsa_per_set(fi: FigureInputs, model: str = "multipred"):
 
     if model not in fi.arrays:
         return None
-    rhos = {t: fi.arrays[model][f"rho/{t}/{fi.full}"] for t in fi.tests}
+    rhos = {t: fi.arrays[model][f"rho/{t}/{fi.full_of(model)}"] for t in fi.tests}
     fig = plots.plot_rho_boxplots(rhos, rho_critical=_rho_critical(fi),
                                   colors=SET_COLOURS[:len(fi.tests)])
     fig.axes[0].set_title(f"{LABELS.get(model, model)}: rho per test set")
@@ -192,7 +203,8 @@ def fig_reconstruction_mse(fi: FigureInputs):
     fig = _figure((12, 4.5))
     axes = fig.subplots(1, 2)
     for ax, mod in zip(axes, ("tactile", "visual")):
-        mse = {LABELS.get(m, m): {c: fi.pooled(m, "mse", f"{c}/{mod}") for c in fi.conditions}
+        mse = {LABELS.get(m, m): {c: fi.pooled(m, "mse", f"{c}/{mod}") for c in fi.conditions
+                                  if fi.has(m, c)}
                for m in gen}
         plots.plot_mse_boxplots(mse, ax=ax, colors=fi.colours(gen), title=f"{mod} reconstruction")
     return fig, "Reconstruction MSE of each modality under the three conditions (paper figure 8)"

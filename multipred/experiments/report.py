@@ -99,7 +99,7 @@ def render_markdown(m: dict, figures: list[tuple[str, str]]) -> str:
     lines += reading_note(m["paper"].get("rsa_reading_fit")) + [""]
 
     def cell(name, c, reading, q):
-        v = models[name]["rsa"][c].get(reading, {}).get(q)
+        v = models[name]["rsa"].get(c, {}).get(reading, {}).get(q)
         return "-" if v is None else (_fmt(v) if q == "mean_rho" else _pct(v))
 
     conds = present_conditions(models)
@@ -108,7 +108,7 @@ def render_markdown(m: dict, figures: list[tuple[str, str]]) -> str:
     tests = m["test_sets"]
     lines += ["| model | " + " | ".join(tests) + " |", "|---|" + "---|" * len(tests)]
     for name, mm in models.items():
-        sets = mm["rsa"][conds[0]]["sets"]
+        sets = next(iter(mm["rsa"].values()))["sets"]  # its full set of modalities
         lines.append(f"| {LABELS.get(name, name)} | " + " | ".join(
             f"{_fmt(sets[t]['mean_rho'])} / {_pct(sets[t]['fraction_significant'])}"
             for t in tests) + " |")
@@ -120,6 +120,8 @@ def render_markdown(m: dict, figures: list[tuple[str, str]]) -> str:
                   "| condition | model | visual MSE | tactile MSE |", "|---|---|---|---|"]
         for c in conds:
             for name, mm in gen.items():
+                if c not in mm["reconstruction"]:
+                    continue
                 r = mm["reconstruction"][c]
                 lines.append(f"| {cond_label(c)} | {LABELS.get(name, name)} | "
                              f"{_fmt(r['visual']['mean_mse'], 5)} | "
