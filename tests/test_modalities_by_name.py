@@ -239,8 +239,8 @@ def test_a_three_sense_run_writes_its_report_with_every_condition(tmp_path):
 
     data = tmp_path / "data"
     data.mkdir()
-    for i, name in enumerate(("train", "test1", "test2")):
-        three_set(i, n=N if name == "train" else 6).save(data / f"{name}.npz")
+    for i, name in enumerate(("train", "test1")):  # 5 test samples: an exact Wilcoxon is cheap
+        three_set(i, n=N if name == "train" else 5).save(data / f"{name}.npz")
     prof = replace(QUICK, modalities={"visual": [6, 3], "tactile": [6, 3]}, latent=3,
                    pcn={**QUICK.pcn, "epochs": 1, "max_iter": 10}, n_thresholds=20)
     res = reproduce("physical", prof, tmp_path / "run", data=data, quiet=True,
