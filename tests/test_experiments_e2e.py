@@ -116,14 +116,17 @@ def test_train_and_evaluate_commands(run_dir, tmp_path):
     assert p.returncode == 0, p.stderr
     assert "mean rho" in p.stdout
     got = json.loads(out_json.read_text())
-    assert set(got["rsa"]) == {"both", "visual", "tactile"}
+    # train's default: every sense the simulated sets hold, so 7 drop-out conditions
+    assert got["modalities"] == ["visual", "tactile", "range"]
+    assert tuple(got["rsa"]) == ("visual+tactile+range", "visual+tactile", "visual+range",
+                                 "tactile+range", "visual", "tactile", "range")
     # a data set of another image size is refused with a clear message, not a traceback
     from multipred.data import Dataset
 
     ds = Dataset.load(data / "test1.npz")
     bad = tmp_path / "bad"
     bad.mkdir()
-    fields = {k: getattr(ds, k) for k in ("tactile", "poses")}
+    fields = {k: getattr(ds, k) for k in ("tactile", "poses", "range")}
     small = Dataset(visual=ds.visual[:, ::2, ::2], **fields, meta=dict(ds.meta))
     small.save(bad / "test1.npz")
     p = subprocess.run([sys.executable, "-m", "multipred.cli", "evaluate", "--model-dir",
