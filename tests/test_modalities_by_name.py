@@ -98,8 +98,11 @@ def test_the_preprocessor_refuses_a_modality_by_name():
     with pytest.raises(ValueError, match="no 'range' modality"):
         Preprocessor(modalities=["visual", "range"]).fit(tiny_set(0))
     pre = Preprocessor().fit(three_set(0))
+    assert list(pre.transform(tiny_set(1))) == ["visual", "tactile"]  # range only when present
     with pytest.raises(ValueError, match="no 'range' modality"):
-        pre.transform(tiny_set(1))
+        pre.transform(tiny_set(1), ["visual", "range"])
+    with pytest.raises(ValueError, match="the preprocessor has no visual_right"):
+        pre.transform(three_set(1), ["visual_right"])
 
 
 # -- end to end through the command line ------------------------------------------------------

@@ -126,12 +126,17 @@ class Preprocessor:
 
     def transform(self, dataset: Dataset, modalities=None) -> dict[str, np.ndarray]:
         """Model input by modality name: ``visual`` (n, H*W*3) in [0, 1], ``tactile`` (n, 72)
-        scaled, ``range`` (n, 9) in [0, 1], ... for every fitted modality (or those asked for).
+        scaled, ``range`` (n, 9) in [0, 1], ...
+
+        By default every fitted modality that ``dataset`` holds; ``modalities`` asks for some
+        by name, and one that was not fitted or that ``dataset`` lacks is refused.
         """
         self._check_fitted()
         if not isinstance(dataset, Dataset):
             raise ValueError(f"transform needs a Dataset, got {type(dataset).__name__}")
-        names = list(self.states_) if modalities is None else check_modalities(
+        names = [n for n in self.states_ if n == "visual" or getattr(  # visual: always
+            dataset, MODALITIES[n].field, None) is not None] if modalities is None \
+            else check_modalities(
             modalities, available=list(self.states_), where="the preprocessor",
             option="modalities")
         out = {}
