@@ -147,7 +147,8 @@ def test_simulate_bag_import_round_trip(tmp_path, capsys):
                  "--out", str(tmp_path / "back"), "--set", "test1", "--no-progress"]) == 0
     a, b = Dataset.load(data / "test1.npz"), Dataset.load(tmp_path / "back" / "test1.npz")
     assert len(a) == len(b) >= 2
-    for key in ("tactile", "poses", "base_poses", "contacts"):
+    assert a.range is not None  # the infrared ring travels through the bag too
+    for key in ("tactile", "poses", "base_poses", "contacts", "range"):
         np.testing.assert_array_equal(getattr(b, key), getattr(a, key), err_msg=key)
     np.testing.assert_allclose(b.odometry, a.odometry, atol=1e-9)
     np.testing.assert_allclose(b.times, a.times, atol=1e-9)

@@ -218,7 +218,7 @@ def _dataset(n=6, seed=0, batches=1):
                    rng.normal(0, 0.3, (n, 72)), pose(),
                    visual_right=rng.integers(0, 256, (n, 45, 80, 3), dtype=np.uint8),
                    odometry=pose(), base_poses=pose(), contacts=rng.random((n, 24)) < 0.3,
-                   times=times, meta={"set": "x"})
+                   range=rng.uniform(0.04, 0.3, (n, 9)), times=times, meta={"set": "x"})
 
 
 @pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
@@ -232,6 +232,19 @@ def test_written_bag_imports_as_the_same_dataset(tmp_path, storage):
         else:
             np.testing.assert_array_equal(getattr(back, key), value, err_msg=key)
     assert back.meta["import"]["whisk_rate_hz"] == pytest.approx(1.0)
+
+
+def test_range_topic_of_the_wrong_length_is_refused_by_name(tmp_path):
+    from multipred.data.bags import BagError
+    from multipred.data.bags.writer import SIMULATOR_TOPICS
+
+    ds = _dataset()
+    ds.range = ds.range[:, :8]  # a recording whose ring has 8 sensors, not the Robotino's 9
+    topics = write_bag(ds, tmp_path / "bag", image_format="png")
+    assert topics.range == SIMULATOR_TOPICS.range
+    with pytest.raises(BagError, match=r"topic /whiskeye/body/ir: expected 9 infrared "
+                                       r"distances per message, got 8"):
+        import_bags([tmp_path / "bag"], topics)
 
 
 def test_written_bag_with_jpeg_and_the_preset(tmp_path):

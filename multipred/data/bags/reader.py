@@ -27,7 +27,7 @@ from multipred.data.bags.streams import (
     yaw_from_quaternion,
 )
 from multipred.data.bags.topics import Topics
-from multipred.data.dataset import N_WHISKERS, Dataset
+from multipred.data.dataset import N_RANGE, N_WHISKERS, Dataset
 
 log = logging.getLogger(__name__)
 GENERATOR = "multipred.data.bags"
@@ -118,7 +118,8 @@ class _Importer:
         self.flag = None
         self.detector = None if w.protracting else PeakDetector(w.min_sweep)
         self.nearest = ["camera.topic", "whiskers.xy"]
-        self.nearest += [r for r in ("camera.right", "contacts.topic") if r in self.buffers]
+        self.nearest += [r for r in ("camera.right", "contacts.topic", "range.topic")
+                         if r in self.buffers]
         if w.protracting:
             self.nearest.append("whiskers.theta")
         self.interp = [r for r in ("odometry.topic", "pose.topic", "base_pose.topic")
@@ -156,6 +157,15 @@ class _Importer:
                 raise BagError(f"topic {topic}: expected {N_WHISKERS} contact flags per message, "
                                f"got {flags.size}")
             self.buffers[role].add(t, flags != 0)
+        elif role == "range.topic":
+            d = np.asarray(msg.data, dtype=np.float32)
+            if d.size != N_RANGE:
+                raise BagError(f"topic {topic}: expected {N_RANGE} infrared distances per "
+                               f"message, got {d.size}")
+            if not np.all(np.isfinite(d)) or np.any(d < 0):
+                raise BagError(f"topic {topic}: infrared distances must be finite and >= 0 m "
+                               f"(message at {t / NS:.3f} s)")
+            self.buffers[role].add(t, d)
         elif role in self.interp:
             self.buffers[role].add(t, _pose(msg, topic, t))
         else:  # camera: kept undecoded until a sample picks it
@@ -255,6 +265,8 @@ class _Importer:
         for role, name in _POSE_FIELDS.items():
             if f"{role}.topic" in v:
                 row[name] = v[f"{role}.topic"][1]
+        if "range.topic" in v:
+            row["range"] = v["range.topic"][1]
         if "contacts.topic" in v:
             row["contacts"] = v["contacts.topic"][1]
         elif w.contact_threshold is not None:

@@ -25,6 +25,8 @@ Every key, with its default (``None``: optional, absent unless given)::
     topic = "/whiskeye/body/base_pose"
     [contacts]                 # std_msgs/msg/UInt8MultiArray, 24 flags per message; optional
     topic = "/whiskeye/head/contacts"
+    [range]                    # std_msgs/msg/Float32MultiArray, the base's 9 infrared
+    topic = "/whiskeye/body/ir"  # distances (m) per message (the Dataset's range); optional
 
 At least one of ``[pose]`` and ``[odometry]`` is needed; without ``[pose]`` the Dataset's poses
 are the odometry (and its meta says so).
@@ -43,6 +45,8 @@ ARRAY_TYPE = "std_msgs/msg/Float32MultiArray"
 BOOL_TYPE = "std_msgs/msg/Bool"
 POSE_TYPES = ("nav_msgs/msg/Odometry", "geometry_msgs/msg/Pose2D")
 CONTACT_TYPE = "std_msgs/msg/UInt8MultiArray"
+#: the sections that hold one key, ``topic``
+SINGLE_TOPIC_SECTIONS = ("odometry", "pose", "base_pose", "contacts", "range")
 
 
 @dataclass(frozen=True)
@@ -77,6 +81,7 @@ class Topics:
     pose: str | None = None
     base_pose: str | None = None
     contacts: str | None = None
+    range: str | None = None
     max_offset: float = 0.05
 
     def streams(self) -> dict[str, tuple[str, tuple[str, ...]]]:
@@ -93,6 +98,8 @@ class Topics:
                 out[f"{role}.topic"] = (getattr(self, role), POSE_TYPES)
         if self.contacts:
             out["contacts.topic"] = (self.contacts, (CONTACT_TYPE,))
+        if self.range:
+            out["range.topic"] = (self.range, (ARRAY_TYPE,))
         return out
 
     def to_dict(self) -> dict:
@@ -101,7 +108,7 @@ class Topics:
                      "camera": {k: v for k, v in asdict(self.camera).items() if v is not None},
                      "whiskers": {k: v for k, v in asdict(self.whiskers).items()
                                   if v is not None}}
-        for role in ("odometry", "pose", "base_pose", "contacts"):
+        for role in SINGLE_TOPIC_SECTIONS:
             if getattr(self, role):
                 out[role] = {"topic": getattr(self, role)}
         return out
@@ -174,7 +181,7 @@ def parse_topics(data: dict) -> Topics:
     """Validate a topics mapping (as read from TOML); unknown keys are refused by name."""
     if not isinstance(data, dict):
         raise BagError(f"topics file: expected a table, got {type(data).__name__}")
-    known = {"max_offset", "camera", "whiskers", "odometry", "pose", "base_pose", "contacts"}
+    known = {"max_offset", "camera", "whiskers", *SINGLE_TOPIC_SECTIONS}
     for key in data:
         if key not in known:
             raise BagError(f"topics file: unknown key {key} (known: {', '.join(sorted(known))})")
@@ -197,7 +204,7 @@ def parse_topics(data: dict) -> Topics:
     if wh.contact_threshold is not None:
         _check_number(wh.contact_threshold, "whiskers.contact_threshold", strict=False)
     single = {}
-    for role in ("odometry", "pose", "base_pose", "contacts"):
+    for role in SINGLE_TOPIC_SECTIONS:
         if role in data:
             sec = data[role]
             if not isinstance(sec, dict):

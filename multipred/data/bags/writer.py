@@ -39,11 +39,12 @@ from multipred.data.bags.topics import WHISKEYE, Topics
 from multipred.data.dataset import N_WHISKERS, Dataset
 
 #: what the simulator's bags hold: the preset's topics plus the right eye, the head pose
-#: (the Dataset's poses), the base pose on the preset's pose topic and the contact flags
+#: (the Dataset's poses), the base pose on the preset's pose topic, the contact flags and the
+#: base's infrared distances
 SIMULATOR_TOPICS = replace(
     WHISKEYE, camera=replace(WHISKEYE.camera, right="/model/cam1/compressed"),
     pose="/whiskeye/head/pose", base_pose="/whiskeye/body/pose",
-    contacts="/whiskeye/head/contacts")
+    contacts="/whiskeye/head/contacts", range="/whiskeye/body/ir")
 
 _WHISKING = {"amplitude": float(np.radians(60)), "bias": 0.0, "frequency": 1.0,
              "joint_limit": float(np.radians(60))}
@@ -195,7 +196,8 @@ def write_bag(dataset: Dataset, path, *, topics: Topics | None = None,
                                if dataset.visual_right is not None else None),
         odometry=topics.odometry if dataset.odometry is not None else None,
         base_pose=topics.base_pose if dataset.base_poses is not None else None,
-        contacts=topics.contacts if dataset.contacts is not None else None)
+        contacts=topics.contacts if dataset.contacts is not None else None,
+        range=topics.range if dataset.range is not None else None)
     if out_topics.pose is None or out_topics.whiskers.protracting is None:
         raise ValueError("topics must name a [pose] topic and whiskers.protracting: the bag "
                          "carries the Dataset's poses and the protraction flag")
@@ -253,6 +255,9 @@ def write_bag(dataset: Dataset, path, *, topics: Topics | None = None,
                     if "contacts.topic" in c:
                         put("contacts.topic", ns,
                             m.array("UInt8", dataset.contacts[i].astype(np.uint8)))
+                    if "range.topic" in c:
+                        put("range.topic", ns,
+                            m.array("Float32", np.asarray(dataset.range[i], np.float32)))
         (tmp / path.name).rename(path)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
