@@ -130,7 +130,9 @@ def run(args) -> int:
     if latency_of == "RatSLAM.step":
         thr = v["threshold"] if args.threshold is None else args.threshold
         res = S.run_slam(v["views"], run.odometry, metric=v["metric"] or "euclidean",
-                         threshold=thr, settings=settings, progress=not args.no_progress)
+                         threshold=thr, settings=settings,
+                         relative_heading=v.get("relative_heading"),
+                         progress=not args.no_progress)
     metrics = S.slam_metrics(res, run.base_poses, run.odometry)
     metrics["latency_ms"]["of"] = latency_of
     extra = {"views": args.views, "model": model, "condition": args.condition,

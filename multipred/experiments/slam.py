@@ -121,20 +121,26 @@ def template_views(kind, pre, train, run, *, calibration_samples=400):
 
 def oracle_views(run, *, radius=ORACLE_RADIUS, heading_weight=ORACLE_HEADING_WEIGHT):
     """The true poses as views (the upper bound of any front end): a view re-activates a
-    stored one within ``radius`` in ``(x, y, w cos theta, w sin theta)``."""
+    stored one within ``radius`` in ``(x, y, w cos theta, w sin theta)``, and tells its true
+    heading relative to every earlier view (``"relative_heading"``, ``(n, n)``)."""
     P = np.asarray(run.base_poses, np.float64)
     Z = np.column_stack([P[:, 0], P[:, 1], heading_weight * np.cos(P[:, 2]),
                          heading_weight * np.sin(P[:, 2])])
-    return {"views": Z, "metric": "euclidean", "threshold": float(radius)}
+    from multipred.slam.se2 import wrap
+
+    return {"views": Z, "metric": "euclidean", "threshold": float(radius),
+            "relative_heading": wrap(P[:, 2, None] - P[None, :, 2])}
 
 
 def run_slam(views, odometry, *, metric="correlation", threshold=0.1, settings=None,
-             progress=False) -> dict:
+             relative_heading=None, progress=False) -> dict:
     """Stream ``views`` and ``odometry`` through a :class:`~multipred.slam.RatSLAM`.
 
     ``views`` is ``(n, d)``, or ``(n, n)`` distances with ``metric="precomputed"``, or None for
-    odometry alone (``view_threshold=0``: every step its own view). Returns the trajectory,
-    closures, the step that made each step's experience, per-step latency (ms) and the map.
+    odometry alone (``view_threshold=0``: every step its own view). ``relative_heading``, when
+    the front end measures it, is ``(n, n)``: row ``i`` goes to step ``i`` (see
+    :meth:`~multipred.slam.RatSLAM.step`). Returns the trajectory, closures, the step that made
+    each step's experience, per-step latency (ms) and the map.
     """
     from multipred.slam import RatSLAM
 
@@ -152,7 +158,8 @@ def run_slam(views, odometry, *, metric="correlation", threshold=0.1, settings=N
     lat = np.empty(n)
     for i, z in bar(enumerate(views_iter), total=n, enable=progress, desc="slam", unit="step"):
         t0 = time.perf_counter()
-        slam.step(z, odometry[i])
+        slam.step(z, odometry[i],
+                  None if relative_heading is None else relative_heading[i, :i])
         lat[i] = 1e3 * (time.perf_counter() - t0)
     return map_result(slam, lat)
 

@@ -19,7 +19,7 @@ from multipred.experiments.profiles import Profile
 from multipred.experiments.slam import ROWS
 
 #: bump when a trial stage's output changes meaning
-TRIAL_VERSION = 1
+TRIAL_VERSION = 2
 
 
 def make_trial_data(folder: Path, paths: dict, *, seed: int, scale: float,
@@ -65,7 +65,8 @@ def make_slam_row(folder: Path, paths: dict, *, row: str, profile: Profile, seed
         v = S.oracle_views(run)
     else:
         v = {"views": None, "metric": "euclidean", "threshold": 0.0}
-    res = S.run_slam(v["views"], run.odometry, metric=v["metric"], threshold=v["threshold"])
+    res = S.run_slam(v["views"], run.odometry, metric=v["metric"], threshold=v["threshold"],
+                     relative_heading=v.get("relative_heading"))
     metrics = S.slam_metrics(res, run.base_poses, run.odometry)
     extra = {"row": row, "views": source, "model": model, "condition": condition,
              "view_threshold": float(v["threshold"]), "slam_settings": res["settings"]}

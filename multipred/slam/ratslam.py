@@ -10,7 +10,7 @@ from multipred._validation import check_array, check_positive_float, check_posit
 from multipred.analysis.viewcells import ViewCellMemory
 from multipred.slam.experience import ExperienceMap
 from multipred.slam.posecells import PoseCells
-from multipred.slam.se2 import between, compose
+from multipred.slam.se2 import between, compose, wrap
 
 
 @dataclass
@@ -35,6 +35,9 @@ class SLAMStep:
         Decoded pose-cell peak (cells).
     injected : float
         Energy the view cell injected into the pose cells (0 when none).
+    relative_heading : float
+        Heading (rad) of this view relative to the matched view cell's, as given to
+        :meth:`RatSLAM.step` (0 when none was given or no cell matched).
     """
 
     pose: np.ndarray
@@ -44,6 +47,7 @@ class SLAMStep:
     new_view_cell: bool
     pose_cell: np.ndarray
     injected: float
+    relative_heading: float = 0.0
 
 
 class RatSLAM:
@@ -154,6 +158,7 @@ class RatSLAM:
         self._decay = np.empty(0)
         self._odo = None           # the last odometry pose
         self._entry = None         # odometry pose when the current experience was entered
+        self._offset = np.zeros(3)  # the robot's pose in the current experience's frame then
         self._current = -1
         self._node_step_entry = 0
         self._node_of_step: list[int] = []
@@ -170,7 +175,20 @@ class RatSLAM:
         return check_array(odometry, f"odometry (step {self.n_steps})", ndim=1,
                            dtype=np.float64, n_features=3)
 
-    def step(self, z, odometry) -> SLAMStep:
+    def _check_relative_heading(self, relative_heading):
+        if relative_heading is None:
+            return None
+        t = self.n_steps
+        r = np.asarray(relative_heading, dtype=np.float64)
+        if r.ndim != 1 or r.shape[0] < t:
+            raise ValueError(f"relative_heading (step {t}) must be a 1-D row holding the "
+                             f"heading relative to each of the {t} earlier steps' views, got "
+                             f"shape {r.shape}")
+        if not np.all(np.isfinite(r[:t])):
+            raise ValueError(f"relative_heading (step {t}) contains NaN or infinite values")
+        return r[:t]
+
+    def step(self, z, odometry, relative_heading=None) -> SLAMStep:
         """Process one sample.
 
         Parameters
@@ -180,35 +198,49 @@ class RatSLAM:
         odometry : array_like, shape (3,)
             The robot's cumulative odometry pose (x, y in m, theta in rad), as
             ``Dataset.odometry``.
+        relative_heading : array_like, shape (>= t,), optional
+            For front ends that measure it (RatSLAM's image templates by their best
+            horizontal shift; an oracle by the true headings): entry ``j`` is this view's
+            heading minus step ``j``'s view's heading (rad). When a view cell is re-activated,
+            the entry of the step that made it (OpenRatSLAM's ``vt_rad``) turns the energy's
+            injection to that many theta layers further, and a loop closure places the robot
+            at the matched experience's pose turned by it. Without it (representations that
+            carry no heading, as MultiPredNet's) the robot takes the experience's heading.
 
         Returns
         -------
         SLAMStep
         """
         odo = self._check_odometry(odometry)
+        rel_row = self._check_relative_heading(relative_heading)
         t = self.n_steps
         pc = self.pose_cells
         move = np.zeros(3) if self._odo is None else between(self._odo, odo)
         ev = self.views.observe(z, odo, pose_cell=pc.peak)
         vc = ev.cell
         energy = 0.0
+        rel = 0.0
         if ev.is_relocalisation:
+            if rel_row is not None:
+                rel = float(wrap(rel_row[self.views._cell_samples[vc]]))
             self._decay[vc] += self.active_decay
             if vc < self.views.n_cells - self.inject_skip_newest:
                 energy = self.inject_energy * (30.0 - np.exp(1.2 * self._decay[vc])) / 30.0
                 if energy > 0:
-                    pc.inject(ev.cell_pose_cell, energy)
+                    at = ev.cell_pose_cell.copy()
+                    at[2] += rel / pc.layer_size
+                    pc.inject(at, energy)
                 else:
                     energy = 0.0
         else:
             self._decay = np.append(self._decay, self.active_decay)
         self._decay = np.maximum(self._decay - self.decay_restore, self.active_decay)
         peak = pc.step(move[0], move[1], move[2]).copy()
-        closure = self._experience(t, odo, vc, peak)
+        closure = self._experience(t, odo, vc, peak, rel)
         if self.map.n_closures:
             self.map.relax()
         self._odo = odo
-        motion = between(self._entry, odo)
+        motion = compose(self._offset, between(self._entry, odo))
         self._node_of_step.append(self._current)
         self._motion_of_step.append(motion)
         self._closures.append(closure)
@@ -216,9 +248,9 @@ class RatSLAM:
         return SLAMStep(pose=self.map.pose_at(self._current, motion), is_loop_closure=closure,
                         experience=self._current, view_cell=int(vc),
                         new_view_cell=not ev.is_relocalisation, pose_cell=peak,
-                        injected=float(energy))
+                        injected=float(energy), relative_heading=rel)
 
-    def _experience(self, t, odo, vc, peak) -> bool:
+    def _experience(self, t, odo, vc, peak, rel=0.0) -> bool:
         """New experience, closure to an existing one, or stay; returns the closure flag."""
         m = self.map
         if self._current < 0:          # the first step: the map frame is the odometry's
@@ -228,7 +260,7 @@ class RatSLAM:
         if vc == m._view[cur] and \
                 self.pose_cells.distance(peak, m._pc[cur]) <= self.experience_threshold:
             return False
-        motion = between(self._entry, odo)
+        motion = compose(self._offset, between(self._entry, odo))   # robot in cur's frame
         steps = t - int(self._node_step_entry)
         same = np.flatnonzero(m._view[:m.n_nodes] == vc)
         if same.size:
@@ -236,17 +268,21 @@ class RatSLAM:
             j = int(np.argmin(d))
             if d[j] <= self.experience_threshold and same[j] != cur:
                 target = int(same[j])
-                m.add_link(cur, target, motion, steps, closure=True)
-                self._switch(target, odo, t)
+                # the robot stands at the target turned by rel: the link lands on the target
+                offset = np.array([0.0, 0.0, rel])
+                m.add_link(cur, target, compose(motion, between(offset, np.zeros(3))), steps,
+                           closure=True)
+                self._switch(target, odo, t, offset)
                 return True
         new = m.add_node(compose(m._poses[cur], motion), vc, peak, t)
         m.add_link(cur, new, motion, steps)
         self._switch(new, odo, t)
         return False
 
-    def _switch(self, node, odo, t):
+    def _switch(self, node, odo, t, offset=None):
         self._current = node
         self._entry = odo
+        self._offset = np.zeros(3) if offset is None else offset
         self._node_step_entry = t
 
     # ------------------------------------------------------------------ results
