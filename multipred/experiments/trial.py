@@ -181,13 +181,16 @@ def write_trial_report(out: Path, per_seed: dict, *, profile: Profile, command=N
     lines = ["# SLAM field trial: RatSLAM over each front end's views", ""]
     if command:
         lines += [f"Command: `{command}`", ""]
-    lines += [(f"Profile {profile.name!r}, data scale {profile.scale}, seeds {seeds}; "
+    lines += [(f"Profile {profile.name!r} (MultiPredNet {profile.pcn['epochs']} epochs, JMVAEs "
+              f"{profile.jmvae['epochs']}), data scale {profile.scale}, seeds {seeds}; "
               f"{any_m['n_steps']} whisks in the run (seed {seeds[0]}). ATE: RMSE of the "
               "position error after a rigid SE(2) alignment (m); RPE over "
               f"{any_m['slam']['rpe']['delta']} whisks (translation, m); loop closures "
               f"correct within {tol['distance_tol']} m and {tol['heading_tol']:.2f} rad, "
               f"revisits at least {tol['min_gap']} whisks after the first visit. Mean over "
-              "seeds with the 95 % t interval in brackets (one seed: the value)."), ""]
+              "seeds with the 95 % t interval in brackets (one seed: the value). Only the "
+              "oracle tells RatSLAM the relative heading of a re-activated view (the true "
+              "one); every other row's views carry none."), ""]
     if any_m:
         from multipred.experiments.seeds import across
 
