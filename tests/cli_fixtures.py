@@ -55,3 +55,12 @@ def refused(main, capsys, args, needle):
     assert "Traceback" not in err
     assert needle in lines[0], lines[0]
     return lines[0]
+
+
+def metric_numbers(x, skip=("stages", "total_seconds", "run")):
+    """Every number of a metrics dict, without wall times and provenance."""
+    if isinstance(x, dict):
+        return {k: metric_numbers(v) for k, v in x.items() if k not in skip}
+    if isinstance(x, list):
+        return [metric_numbers(v) for v in x]
+    return x

@@ -32,6 +32,7 @@ from multipred.analysis import pose_rdm, representation_rdm, rsa
 from multipred.cli import main
 from multipred.data import Dataset, Preprocessor, read_sets
 from multipred.experiments.profiles import CONDITIONS
+from tests.cli_fixtures import metric_numbers
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow  # end to end: in the default suite, not in the no-JIT one
@@ -241,14 +242,6 @@ REPRODUCE = ("reproduce", "--suite", "physical", "--profile", "quick", "--scale"
              "--epochs", "1", "--quiet", "--seed", "4")
 
 
-def _numbers(x, skip=("stages", "total_seconds", "run")):
-    if isinstance(x, dict):
-        return {k: _numbers(v) for k, v in x.items() if k not in skip}
-    if isinstance(x, list):
-        return [_numbers(v) for v in x]
-    return x
-
-
 @pytest.fixture(scope="module")
 def physical(tmp_path_factory):
     out = tmp_path_factory.mktemp("physical")
@@ -336,6 +329,6 @@ def test_reproduce_on_a_scheduler_gives_the_in_process_numbers(physical, cluster
     got = json.loads((out / "metrics.json").read_text())
     ref = json.loads((physical / "metrics.json").read_text())
     assert got["data"]["sizes"] == ref["data"]["sizes"]
-    assert _numbers(got["models"]["random"]) == _numbers(ref["models"]["random"])
+    assert metric_numbers(got["models"]["random"]) == metric_numbers(ref["models"]["random"])
     assert got["stages"]["eval-random"]["reused"] is False
     assert re.search(r"--scheduler tcp://127\.0\.0\.1:\d+", got["run"]["command"])

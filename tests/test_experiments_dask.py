@@ -16,19 +16,11 @@ pytest.importorskip("distributed")
 from multipred.experiments import reproduce
 from multipred.experiments import stages as stages_mod
 from multipred.experiments.profiles import QUICK
+from tests.cli_fixtures import metric_numbers
 
 TINY = replace(QUICK, scale=0.05, modalities={"visual": [16, 8], "tactile": [8, 4]}, latent=6,
                pcn={**QUICK.pcn, "epochs": 2, "max_iter": 10}, models=("multipred", "random"))
 SEEDS = [0, 1]
-
-
-def _numbers(x, skip=("stages", "total_seconds", "run")):
-    """Every number of a metrics dict, without wall times and provenance."""
-    if isinstance(x, dict):
-        return {k: _numbers(v) for k, v in x.items() if k not in skip}
-    if isinstance(x, list):
-        return [_numbers(v) for v in x]
-    return x
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +38,7 @@ def test_seeds_layout_and_summary(serial):
     for s in SEEDS:
         assert (out / f"seed-{s}" / "report.md").exists()
         seed_m = json.loads((out / f"seed-{s}" / "metrics.json").read_text())
-        assert seed_m["run"]["seed"] == s and _numbers(seed_m) == _numbers(m["per_seed"][str(s)])
+        assert seed_m["run"]["seed"] == s and metric_numbers(seed_m) == metric_numbers(m["per_seed"][str(s)])
     a = m["across_seeds"]["models"]["multipred"]["rsa/both/all_sets/mean_rho"]
     vals = [m["per_seed"][str(s)]["models"]["multipred"]["rsa"]["both"]["all_sets"]["mean_rho"]
             for s in SEEDS]
@@ -73,11 +65,11 @@ def test_one_seed_is_the_plain_run(serial, tmp_path):
     single = reproduce("sim", TINY, tmp_path, seeds=[1], quiet=True)
     assert (tmp_path / "stages").is_dir() and not (tmp_path / "seed-1").exists()
     many = json.loads((out / "metrics.json").read_text())["per_seed"]["1"]
-    assert _numbers(single.metrics) == _numbers(many)
+    assert metric_numbers(single.metrics) == metric_numbers(many)
 
 
 @pytest.mark.slow
-def test_dask_with_a_killed_worker_gives_the_serial_numbers(serial, tmp_path, monkeypatch):
+def test_dask_with_a_killed_worker_gives_the_serialmetric_numbers(serial, tmp_path, monkeypatch):
     out, _ = serial
     flag = tmp_path / "killed"
     real = stages_mod.make_train
@@ -96,8 +88,8 @@ def test_dask_with_a_killed_worker_gives_the_serial_numbers(serial, tmp_path, mo
     assert not res.stages["seed-1/train-multipred"]["reused"]
     ref = json.loads((out / "metrics.json").read_text())
     got = json.loads((dist / "metrics.json").read_text())
-    assert _numbers(got["per_seed"]) == _numbers(ref["per_seed"])
-    assert _numbers(got["across_seeds"]) == _numbers(ref["across_seeds"])
+    assert metric_numbers(got["per_seed"]) == metric_numbers(ref["per_seed"])
+    assert metric_numbers(got["across_seeds"]) == metric_numbers(ref["across_seeds"])
     # nothing half-done is left behind: every stage folder has its record
     assert not list((dist / "seed-1" / "stages").glob(".*.partial"))
 
@@ -113,8 +105,8 @@ def test_runs_made_separately_combine_into_the_report_over_seeds(serial, tmp_pat
     two = tmp_path / "two"
     m = combine_runs(two, [out / "seed-1", out / "seed-0"], command="test")
     assert m["seeds"] == SEEDS
-    assert _numbers(m["across_seeds"]) == _numbers(ref["across_seeds"])
-    assert _numbers(m["per_seed"]) == _numbers(ref["per_seed"])
+    assert metric_numbers(m["across_seeds"]) == metric_numbers(ref["across_seeds"])
+    assert metric_numbers(m["per_seed"]) == metric_numbers(ref["per_seed"])
     assert (two / "seed-1" / "report.md").read_text() == (out / "seed-1" / "report.md").read_text()
     assert (two / "seed-1" / "figures").is_dir() and not (two / "seed-1" / "stages").exists()
     claims = [ln for ln in (out / "report.md").read_text().splitlines() if ln.startswith("| ")]
@@ -128,7 +120,7 @@ def test_runs_made_separately_combine_into_the_report_over_seeds(serial, tmp_pat
     got = json.loads((three / "metrics.json").read_text())
     assert got["seeds"] == [0, 1, 2] and (three / "seed-2").is_symlink()
     assert (three / "seed-2" / "stages").is_dir()  # the link reaches the run itself
-    assert _numbers(got["per_seed"]["2"]) == _numbers(single.metrics)
+    assert metric_numbers(got["per_seed"]["2"]) == metric_numbers(single.metrics)
     vals = got["across_seeds"]["models"]["multipred"]["rsa/both/all_sets/mean_rho"]["values"]
     assert vals[:2] == ref["across_seeds"]["models"]["multipred"]["rsa/both/all_sets/mean_rho"][
         "values"] and len(vals) == 3
