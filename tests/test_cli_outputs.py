@@ -211,3 +211,19 @@ def test_json_and_npz_files_follow_the_umask(work, capsys):
         os.umask(old)
     for name in ("model.npz", "entry.json", "preprocessor.json"):
         assert (root / "m" / name).stat().st_mode & 0o777 == 0o640, name
+
+
+@pytest.mark.parametrize("layout", ["stages", "seed-0/stages"])
+def test_an_interrupted_reproduce_is_resumed_in_its_folder(tmp_path, capsys, layout):
+    """A run killed before its record was written holds only its stage cache (one seed:
+    stages/; several seeds: seed-<S>/stages/); the same command continues there."""
+    from multipred.cli._output import CommandError, check_folder_output
+    from multipred.cli.reproduce import _a_run
+
+    out = tmp_path / "run"
+    (out / layout / "data-0123").mkdir(parents=True)
+    assert check_folder_output(out, command="reproduce", owned=_a_run) == out
+    other = tmp_path / "other"
+    (other / "seed-0" / "notes").mkdir(parents=True)
+    with pytest.raises(CommandError, match="did not write"):
+        check_folder_output(other, command="reproduce", owned=_a_run)

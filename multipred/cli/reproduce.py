@@ -150,4 +150,6 @@ def _a_run(folder: Path, record) -> bool:
     """An earlier run (of ``reproduce`` or ``combine``), which ``reproduce`` resumes."""
     if record is not None:
         return record["command"] in ("reproduce", "combine")
-    return (folder / "stages").is_dir() or (folder / "metrics.json").is_file()
+    # an interrupted run holds its stage cache (one seed: stages/; several: seed-<S>/stages/)
+    return ((folder / "stages").is_dir() or (folder / "metrics.json").is_file()
+            or any(q.is_dir() for q in folder.glob("seed-*/stages")))
