@@ -111,3 +111,33 @@ def test_trial_report_over_seeds_gives_intervals_and_target_verdicts(tmp_path):
     assert names[:3] == ["data", "preprocess", "train-multipred"]
     assert "slam-multipred-tactile" in names and "slam-oracle" in names
     assert "slam-jmvae-zero" not in names and "train-jmvae-zero" not in names
+
+
+def test_online_views_are_the_online_localisers_stream_and_leave_the_model_alone():
+    import copy
+
+    from multipred import MultiPredNet
+    from multipred.data import Preprocessor
+    from multipred.experiments import slam as S
+    from multipred.online import OnlineLocaliser, replay
+
+    train, run = _run_set(60, seed=1), _run_set(40, seed=2)
+    pre = Preprocessor().fit(train)
+    x = pre.transform(train)
+    net = MultiPredNet({"visual": [6], "tactile": [5]}, latent=4, seed=0, cause_lr=0.05)
+    net.fit(x, epochs=1, batch_size=10, inference_steps=5)
+    online = {"amortise_samples": 20, "warm_start": True, "amortised": True, "max_iter": 3}
+    v = S.online_views(net, pre, train, run, "tactile", calibration_samples=30, online=online)
+    assert net.amortiser_ is None                      # fitted on a copy
+    ref = copy.deepcopy(net)
+    fit = S._subsample(len(train), 20)
+    ref.fit_amortiser({m: x[m][fit] for m in ref.modalities}, subsets=[["tactile"]])
+    loc = OnlineLocaliser(ref, warm_start=True, amortised=True, max_iter=3)
+    want = np.stack([r.z for r in replay(loc, {"tactile": pre.transform(run)["tactile"]})])
+    np.testing.assert_array_equal(v["views"], want.astype(np.float64))
+    idx = S._subsample(len(train), 30)
+    loc = OnlineLocaliser(ref, warm_start=True, amortised=True, max_iter=3)
+    zt = np.stack([r.z for r in replay(loc, {"tactile": x["tactile"][idx]})])
+    assert v["threshold"] == S.calibrate_threshold(S.correlation_matrix(zt), train.poses[idx])
+    both = S.online_views(net, pre, train, run, "both", calibration_samples=30, online=online)
+    assert not np.allclose(both["views"], v["views"])

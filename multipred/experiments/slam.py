@@ -103,6 +103,48 @@ def model_views(entry, pre, train, run, condition, *, calibration_samples=400):
     return {"views": np.asarray(Z, np.float64), "metric": "correlation", "threshold": thr}
 
 
+#: MultiPredNet's online inference in the trial: the amortised first guess (fitted on this many
+#: evenly spaced training samples), warm start, this many updates (docs/online.md: per-sample
+#: RSA correlated 0.998 with the 500-iteration reference at 17 ms a sample)
+ONLINE = {"amortise_samples": 240, "warm_start": True, "amortised": True, "max_iter": 5}
+
+
+def online_views(net, pre, train, run, condition, *, calibration_samples=400, online=None):
+    """MultiPredNet's representations of ``run`` under ``condition`` as the robot computes them.
+
+    A :class:`~multipred.online.OnlineLocaliser` (settings :data:`ONLINE`) streams the run one
+    sample at a time; the threshold comes from ``calibration_samples`` evenly spaced training
+    samples streamed the same way. A model without an amortised guess for the condition gets
+    one fitted first (on a copy: the trained model is not changed).
+    """
+    import copy
+
+    from multipred.online import OnlineLocaliser, replay
+
+    cfg = dict(ONLINE if online is None else online)
+    mods = list(CONDITIONS[condition])
+    x_run, x_train = pre.transform(run), pre.transform(train)
+    from multipred.pcn.amortiser import subset_key
+
+    am = net.amortiser_
+    if cfg["amortised"] and (am is None or subset_key(
+            [m for m in am.modalities if m in mods]) not in am.subsets):
+        net = copy.deepcopy(net)
+        fit = _subsample(len(train), cfg["amortise_samples"])
+        net.fit_amortiser({m: x_train[m][fit] for m in net.modalities}, subsets=[mods])
+
+    def stream(x, idx=None):
+        loc = OnlineLocaliser(net, warm_start=cfg["warm_start"], amortised=cfg["amortised"],
+                              max_iter=cfg["max_iter"])
+        sel = {m: (x[m] if idx is None else x[m][idx]) for m in mods}
+        return np.stack([r.z for r in replay(loc, sel)]).astype(np.float64)
+
+    idx = _subsample(len(train), calibration_samples)
+    Z, Zt = stream(x_run), stream(x_train, idx)
+    thr = calibrate_threshold(correlation_matrix(Zt), train.poses[idx])
+    return {"views": Z, "metric": "correlation", "threshold": thr}
+
+
 def template_views(kind, pre, train, run, *, calibration_samples=400):
     """RatSLAM's pixel templates (``"pixels"``) or ViTa-SLAM's combined template (``"vita"``)."""
     from multipred.experiments.models import make_entry

@@ -58,7 +58,10 @@ def make_slam_row(folder: Path, paths: dict, *, row: str, profile: Profile, seed
     if source == "model":
         entry = make_entry(model, profile, seed, tuple(train.visual.shape[1:]))
         entry.load(paths[f"train-{model}"])
-        v = S.model_views(entry, pre, train, run, condition)
+        if model == "multipred":   # as the robot runs it: online, a few updates a whisk
+            v = S.online_views(entry.model, pre, train, run, condition)
+        else:                      # the JMVAEs' encoders
+            v = S.model_views(entry, pre, train, run, condition)
     elif source in ("pixels", "vita"):
         v = S.template_views(source, pre, train, run)
     elif source == "oracle":
@@ -119,7 +122,7 @@ def trial_graph(*, profile: Profile, seed: int, models, root: Path, data_dir=Non
             {"row": name, "views": source, "model": model, "condition": condition,
              "version": TRIAL_VERSION} | (
                 {"oracle": [S.ORACLE_RADIUS, S.ORACLE_HEADING_WEIGHT]} if source == "oracle"
-                else {}),
+                else {"online": S.ONLINE} if model == "multipred" else {}),
             make_slam_row, {"row": name, "profile": profile, "seed": seed,
                             "figures": name in ("multipred-both", "oracle", "odometry")},
             reads))
