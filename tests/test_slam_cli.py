@@ -141,3 +141,34 @@ def test_online_views_are_the_online_localisers_stream_and_leave_the_model_alone
     assert v["threshold"] == S.calibrate_threshold(S.correlation_matrix(zt), train.poses[idx])
     both = S.online_views(net, pre, train, run, "both", calibration_samples=30, online=online)
     assert not np.allclose(both["views"], v["views"])
+
+
+def test_slam_over_a_trained_multipred_is_its_online_stream(tmp_path, monkeypatch, capsys):
+    """A trained folder and its exported file both map the run with online inference."""
+    from multipred.experiments import slam as S
+    from multipred.experiments.single import load_trained
+    from tests.cli_fixtures import tiny_profile
+
+    tiny_profile(monkeypatch)
+    data = tmp_path / "data"
+    _run_set(60, seed=1).save(data / "train.npz")
+    _run_set(50, seed=2).save(data / "run.npz")
+    assert main(["train", "--model", "multipred", "--data", str(data), "--out",
+                 str(tmp_path / "m"), "--amortise-samples", "20", "--no-resume"]) == 0
+    assert main(["slam", "--model", str(tmp_path / "m"), "--data", str(data), "--out",
+                 str(tmp_path / "s"), "--max-iter", "2", "--no-figures", "--no-progress"]) == 0
+    entry, pre = load_trained(tmp_path / "m")
+    sets = {n: Dataset.load(data / f"{n}.npz") for n in ("train", "run")}
+    v = S.online_views(entry.model, pre, sets["train"], sets["run"], "both",
+                       online={**S.ONLINE, "max_iter": 2})
+    want = S.run_slam(v["views"], sets["run"].odometry, threshold=v["threshold"])
+    got = read_tum(tmp_path / "s" / "slam.tum")[1]
+    np.testing.assert_allclose(got[:, :2], want["trajectory"][:, :2], atol=1e-6)
+    m = json.loads((tmp_path / "s" / "metrics.json").read_text())
+    assert m["view_threshold"] == pytest.approx(v["threshold"])
+    assert main(["export", str(tmp_path / "m"), "--out", str(tmp_path / "w.npz")]) == 0
+    assert main(["slam", "--model", str(tmp_path / "w.npz"), "--data", str(data), "--out",
+                 str(tmp_path / "s2"), "--no-figures", "--no-progress"]) == 0
+    m2 = json.loads((tmp_path / "s2" / "metrics.json").read_text())
+    assert m2["latency_ms"]["of"].startswith("online step") and m2["n_steps"] == 50
+    capsys.readouterr()

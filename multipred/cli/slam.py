@@ -6,8 +6,10 @@ HELP = "map a run with the RatSLAM back-end and measure it (ATE, RPE, loop closu
 DESCRIPTION = (
     "Feed the run of DATA (run.npz, or the only non-training set) to RatSLAM, one whisk at a "
     "time, with the robot's odometry and the views of a front end: a trained model's "
-    "representations (--model: a trained-model folder runs the model's batch inference; an "
-    "exported .npz runs the NumPy-only runtime online), RatSLAM's pixel templates, a "
+    "representations (--model: a MultiPredNet, from a trained-model folder or an exported .npz "
+    "through the NumPy-only runtime, infers online as on the robot: warm start, the amortised "
+    "first guess, --max-iter updates a whisk; a JMVAE uses its encoder), RatSLAM's pixel "
+    "templates, a "
     "ViTa-SLAM-style visual + tactile template, or the ground-truth place (the oracle); "
     "--views odometry maps with odometry alone. The view threshold is set from the training set "
     "(the distance only 1 % of its pairs more than 1 m apart fall below) unless --threshold is "
@@ -30,8 +32,10 @@ def add_arguments(p):
     p.add_argument("--threshold", type=float, default=None,
                    help="view threshold (default: set from the training set)")
     p.add_argument("--cell-size", type=float, default=0.25, help="pose-cell size (m)")
-    p.add_argument("--max-iter", type=int, default=500,
-                   help="inference updates per sample (exported-file runtime only)")
+    p.add_argument("--max-iter", type=int, default=5,
+                   help="MultiPredNet: inference updates per whisk (a trained folder without "
+                        "an amortised guess gets one fitted on 240 training samples; an "
+                        "exported file without one starts warm alone)")
     p.add_argument("--no-figures", action="store_true", help="write no figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -64,15 +68,18 @@ def _online(args, sets, run, settings):
     def sample(ds, i):
         return {m: (ds.visual[i] if m == "visual" else ds.tactile[i]) for m in mods}
 
+    from multipred.runtime import read_spec
+
+    amortised = read_spec(args.model).get("amortiser") is not None
     thr = args.threshold
     if thr is None:
         # the same inference settings as the run (warm start on), over evenly spaced samples
-        loc = load(args.model, amortised=False, max_iter=args.max_iter)
+        loc = load(args.model, amortised=amortised, max_iter=args.max_iter)
         idx = S._subsample(len(train), 400)
         Zt = np.stack([loc.step(sample(train, i), raw=True).z for i in idx])
         thr = S.calibrate_threshold(S.correlation_matrix(Zt), train.poses[idx])
     slam = RatSLAM(view_threshold=thr, **settings)
-    loc = load(args.model, max_iter=args.max_iter, amortised=False, slam=slam)
+    loc = load(args.model, max_iter=args.max_iter, amortised=amortised, slam=slam)
     lat = []
     for i in progress(range(len(run)), enable=not args.no_progress, desc="slam", unit="whisk"):
         r = loc.step(sample(run, i), raw=True, odometry=run.odometry[i])
@@ -102,6 +109,8 @@ def run(args) -> int:
     if run.odometry is None or run.base_poses is None:
         raise ValueError(f"set {name!r} holds no odometry or base poses; record it with the "
                          "simulator (multipred simulate --suite trial) or a robot's odometry")
+    if args.max_iter < 0:
+        raise ValueError(f"--max-iter must be >= 0, got {args.max_iter}")
     if args.cell_size <= 0:
         raise ValueError(f"--cell-size must be > 0 m, got {args.cell_size}")
     settings = {"cell_size": args.cell_size}
@@ -119,7 +128,11 @@ def run(args) -> int:
             if not hasattr(entry, "represent") or entry.name == "templates":
                 raise ValueError(f"--model {args.model} holds {entry.name!r}, which gives no "
                                  "representations; use --views pixels or vita")
-            v = S.model_views(entry, pre, sets["train"], run, args.condition)
+            if entry.name == "multipred":
+                v = S.online_views(entry.model, pre, sets["train"], run, args.condition,
+                                   online={**S.ONLINE, "max_iter": args.max_iter})
+            else:
+                v = S.model_views(entry, pre, sets["train"], run, args.condition)
     elif args.views in ("pixels", "vita"):
         pre = Preprocessor().fit(sets["train"])
         v = S.template_views(args.views, pre, sets["train"], run)
