@@ -34,11 +34,15 @@ import numpy as np
 
 from simulation._bisect import bisect_contact
 from simulation._pb import pybullet
+from simulation._whisker_kernels import tick_contacts, tick_rays
+from simulation.arenas import GRID_STEP
 from simulation.robot import WORLD_MASK
 
 N_WHISKERS, N_COLUMNS, N_ROWS = 24, 4, 6
 #: metres added to the reach before rays are skipped (covers Bullet's collision margins)
 RAY_MARGIN = 0.01
+#: what :meth:`simulation.arenas.Arena.clearance_bound` takes off a grid node's distance
+GRID_SLACK = GRID_STEP * 0.7072
 
 
 @dataclass(frozen=True)
@@ -151,7 +155,12 @@ class WhiskerArray:
     client : int
         pybullet client holding the world.
     config : WhiskerConfig, optional
+    arena : simulation.arenas.Arena, optional
+        The world's pieces: ray segments and ticks it proves clear are not cast.
     """
+
+    #: halvings of the contact bisection
+    N_BISECT = 18
 
     def __init__(self, client: int, config: WhiskerConfig | None = None, *, arena=None):
         self.client = client
@@ -173,13 +182,28 @@ class WhiskerArray:
         k = self.cfg.n_segments
         self._seg = np.arange(k + 1) / k  # fractions of the shaft at the segment ends
         self._stack = np.concatenate([lay["base"], lay["forward"], lay["lateral"], lay["normal"]])
+        # ray segments to cast (starts, stops, ray numbers), filled by the kernel every tick
+        n_rays = N_WHISKERS * k
+        self._buffers = (np.empty((n_rays, 3)), np.empty((n_rays, 3)), np.empty(n_rays, np.intp))
+        self._no_hits = (np.empty(0, np.intp), np.empty(0), np.empty((0, 3)), np.empty((0, 3)))
+        self._world_key = self._world_value = None
 
     # -- geometry in the world ---------------------------------------------------------------
     def _world(self, head_pos, head_rot):
-        """Bases and in-plane / normal unit vectors of every whisker in the world frame."""
+        """Bases and in-plane / normal unit vectors of every whisker in the world frame.
+
+        The last result is kept for the same read-only ``head_pos`` / ``head_rot`` objects
+        (the robot hands out the same ones while the head stands still).
+        """
+        key = self._world_key
+        if key is not None and key[0] is head_pos and key[1] is head_rot:
+            return self._world_value
         w = self._stack @ head_rot.T
         n = N_WHISKERS
-        return head_pos + w[:n], w[n:2 * n], w[2 * n:3 * n], w[3 * n:]
+        value = head_pos + w[:n], w[n:2 * n], w[2 * n:3 * n], w[3 * n:]
+        if not (head_pos.flags.writeable or head_rot.flags.writeable):
+            self._world_key, self._world_value = (head_pos, head_rot), value
+        return value
 
     def _direction(self, theta, fwd, lat):
         phi = self.cfg.splay - theta
@@ -241,7 +265,63 @@ class WhiskerArray:
 
     # -- the tick -----------------------------------------------------------------------------
     def step(self, t: float, head_pos, head_rot) -> None:
-        """Advance the whiskers to time ``t`` with the head at ``head_pos`` / ``head_rot``."""
+        """Advance the whiskers to time ``t`` with the head at ``head_pos`` / ``head_rot``.
+
+        With an ``arena``, runs the compiled kernels of :mod:`simulation._whisker_kernels`
+        around one ``rayTestBatch``; without one (or when a shaft reaches off the arena's
+        clearance grid) its twin :meth:`step_numpy`. Both give the same bits.
+        """
+        if self.arena is None:
+            self.step_numpy(t, head_pos, head_rot)
+            return
+        cfg, lay = self.cfg, self.layout
+        drive = _drive_at(cfg, t)
+        prev, held = self.theta, self.contact
+        if self.out_of_reach(head_pos):  # nothing touched: free whiskers follow the drive
+            cand = np.full(N_WHISKERS, drive)
+            if held.any():
+                held = (cand > prev) & held
+                cand[held] = np.minimum(drive, prev[held] + cfg.probe_step)
+            self.theta, self.contact = cand, np.zeros(N_WHISKERS, dtype=bool)
+            self.depth = np.zeros(N_WHISKERS)
+            self.defl = np.zeros((N_WHISKERS, 2))
+            self.contact_point = np.zeros((N_WHISKERS, 3))
+            return
+        base, fwd, lat, nrm = self._world(head_pos, head_rot)
+        x0, y0, grid = self.arena._grid_values()
+        buf = self._buffers
+        cand, protract, d, ex = (np.empty(N_WHISKERS), np.empty(N_WHISKERS, dtype=bool),
+                                 np.empty((N_WHISKERS, 3)), np.empty((N_WHISKERS, 3)))
+        n_rays = tick_rays(drive, prev, held, cfg.probe_step, cfg.splay, base, fwd, lat,
+                           lay["length"], self._seg, self._half_segment, x0, y0, grid,
+                           GRID_STEP, GRID_SLACK, cand, protract, d, ex, buf[0], buf[1], buf[2])
+        if n_rays < 0:  # a shaft off the clearance grid: the exact distance decides
+            self.step_numpy(t, head_pos, head_rot)
+            return
+        hit_ray, frac, points, normals = self._no_hits
+        if n_rays:
+            results = pybullet().rayTestBatch(buf[0][:n_rays], buf[1][:n_rays],
+                                              collisionFilterMask=WORLD_MASK, numThreads=1,
+                                              physicsClientId=self.client)
+            hits = [res for res in results if res[0] >= 0]
+            if hits:
+                rays = buf[2]
+                hit_ray = np.array([rays[j] for j, res in enumerate(results) if res[0] >= 0])
+                frac = np.array([res[2] for res in hits])
+                points = np.array([res[3] for res in hits])
+                normals = np.array([res[4] for res in hits])
+        theta, depth, contact = np.empty(N_WHISKERS), np.empty(N_WHISKERS), \
+            np.empty(N_WHISKERS, dtype=bool)
+        defl, contact_point = np.empty((N_WHISKERS, 2)), np.empty((N_WHISKERS, 3))
+        tick_contacts(hit_ray, frac, points, normals, cfg.n_segments, cand, prev, protract, base,
+                      fwd, lat, nrm, d, ex, lay["length"], cfg.splay, cfg.contact_depth,
+                      cfg.max_depth, cfg.gain, self.N_BISECT, theta, depth, contact, defl,
+                      contact_point)
+        self.theta, self.depth, self.contact = theta, depth, contact
+        self.defl, self.contact_point = defl, contact_point
+
+    def step_numpy(self, t: float, head_pos, head_rot) -> None:
+        """:meth:`step` in NumPy (the kernels' twin; used without an ``arena``)."""
         cfg, lay = self.cfg, self.layout
         drive = np.full(N_WHISKERS, _drive_at(cfg, t))
         prev = self.theta
@@ -290,8 +370,9 @@ class WhiskerArray:
         self.theta, self.depth, self.contact = theta, depth, contact
         self.contact_point = np.where(contact[:, None], base + s0[:, None] * d, 0.0)
 
-    def _bisect(self, idx, lo_theta, hi_theta, point, normal, base, fwd, lat, n_iter=18):
+    def _bisect(self, idx, lo_theta, hi_theta, point, normal, base, fwd, lat, n_iter=None):
         """Angles in [lo, hi] where the tip depth beyond the hit plane equals contact_depth."""
+        n_iter = self.N_BISECT if n_iter is None else n_iter
         p, n = point[idx], normal[idx]
         h_b = ((base[idx] - p) * n).sum(1)
         fn, ln = (fwd[idx] * n).sum(1), (lat[idx] * n).sum(1)
