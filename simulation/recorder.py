@@ -247,6 +247,7 @@ class WhiskEyeSim:
                 T["physics"] += c2 - c1
                 T["rays"] += c4 - c3
                 if k % self.ticks_per_whisk == half:
+                    robot.sync()
                     left, right = self.eyes.render(head_pos, head_rot)
                     c6 = clock()
                     T["rendering"] += c6 - c5

@@ -21,6 +21,7 @@ cameras) and are filtered out of the whisker rays.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -110,6 +111,7 @@ class Robot:
         self.x = self.y = self.theta = 0.0
         self.lift = self.pitch = float(lift)
         self.yaw = 0.0
+        self._placed = self._wanted = None  # pose of the bodies in pybullet / asked for
         self._make_bodies()
 
     def _make_bodies(self):
@@ -171,6 +173,11 @@ class Robot:
 
     # -- collision-checked motion ---------------------------------------------------------------
     def _place(self, x, y, theta, yaw):
+        """Put the bodies at a configuration (nothing to do when they stand there already)."""
+        placed = _PLACED.pack(x, y, theta, yaw, self.lift, self.pitch)  # bit-exact key
+        if placed == self._placed:
+            return
+        self._placed = placed
         p, c = pybullet(), self.client
         p.resetBasePositionAndOrientation(
             self.base_body, [x, y, self.geom.base_height / 2 + 0.01],
@@ -179,14 +186,26 @@ class Robot:
         quat = _quat_from_matrix(rot)
         p.resetBasePositionAndOrientation(self.head_body, pos.tolist(), quat, physicsClientId=c)
 
+    def sync(self) -> None:
+        """Put the bodies where the last :meth:`collides`, :meth:`reset` or :meth:`move` left
+        them.
+
+        Those place the bodies in pybullet only when a distance query needs them there (a
+        configuration that the arena proves clear is not placed), so call this before
+        anything else reads the bodies' poses from pybullet.
+        """
+        if self._wanted is not None:
+            self._place(*self._wanted)
+
     def collides(self, x, y, theta, yaw) -> bool:
         """True if the configuration comes closer than ``clearance`` to the world."""
         p, c = pybullet(), self.client
-        self._place(x, y, theta, yaw)
+        self._wanted = (x, y, theta, yaw)
         if self.arena is not None and self.arena.clearance_bound_at(x, y) > self._free_base:
             pos = self.head_transform(x, y, theta, yaw)[0]
             if self.arena.clearance_bound_at(pos[0], pos[1]) > self._free_head:
                 return False
+        self._place(x, y, theta, yaw)
         for body in (self.base_body, self.head_body):
             if p.getClosestPoints(body, self.world, self.clearance, physicsClientId=c):
                 return True
@@ -226,8 +245,12 @@ class Robot:
                 if not self.collides(*cfg):
                     self.x, self.y = cfg[0], cfg[1]
                     return False
-        self._place(x0, y0, t0, w0)
+        self._wanted = (x0, y0, t0, w0)
         return False
+
+
+#: the bits of a placed configuration (x, y, theta, yaw, lift, pitch)
+_PLACED = struct.Struct("6d")
 
 
 def _quat_from_matrix(r: np.ndarray) -> list[float]:
