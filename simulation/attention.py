@@ -48,6 +48,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from multipred.data.dataset import wrap_angle
+from simulation._memory_kernels import deposit
 
 
 def _wrap(a: float) -> float:
@@ -176,6 +177,20 @@ class WorldMemory:
         self.grid *= 0.5 ** (dt / self.half_life)
 
     def deposit(self, points, weights):
+        """Lay the kernel, scaled by each weight, at each point (x, y) in turn.
+
+        A compiled loop (:func:`simulation._memory_kernels.deposit`); :meth:`deposit_numpy`
+        is its twin and gives the same bits.
+        """
+        pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        w = np.atleast_1d(np.asarray(weights, dtype=np.float64))
+        m = min(len(pts), len(w))  # as zip() pairs them
+        deposit(self.grid, self.kernel, self.x0, self.y0, self.res, self.r, pts[:m, 0].copy(),
+                pts[:m, 1].copy(), w[:m].copy(), self.mode == "max",
+                np.inf if self.cap is None else float(self.cap))
+
+    def deposit_numpy(self, points, weights):
+        """:meth:`deposit` in NumPy, point by point."""
         nx, ny = self.grid.shape
         for (px, py), w in zip(np.atleast_2d(points), np.atleast_1d(weights)):
             i = round((px - self.x0) / self.res)
@@ -195,11 +210,21 @@ class WorldMemory:
                 if self.cap is not None:
                     np.minimum(view, self.cap, out=view)
 
-    def sample(self, points) -> np.ndarray:
+    def nodes(self, points) -> np.ndarray:
+        """Flat grid index of the node nearest each point (clipped to the grid)."""
         nx, ny = self.grid.shape
-        i = np.clip(np.rint((points[:, 0] - self.x0) / self.res).astype(int), 0, nx - 1)
-        j = np.clip(np.rint((points[:, 1] - self.y0) / self.res).astype(int), 0, ny - 1)
-        return self.grid[i, j]
+        i = np.rint((points[:, 0] - self.x0) / self.res).astype(np.intp)
+        j = np.rint((points[:, 1] - self.y0) / self.res).astype(np.intp)
+        return np.minimum(np.maximum(i, 0), nx - 1) * ny + np.minimum(np.maximum(j, 0), ny - 1)
+
+    def same_grid(self, other) -> bool:
+        """True if ``other`` has the same nodes (so :meth:`nodes` serves both)."""
+        return (self.grid.shape == other.grid.shape and self.x0 == other.x0
+                and self.y0 == other.y0 and self.res == other.res)
+
+    def sample(self, points, nodes=None) -> np.ndarray:
+        """Values at the nodes nearest ``points`` (or at the flat indices ``nodes``)."""
+        return self.grid.ravel()[self.nodes(points) if nodes is None else nodes]
 
 
 class TactileAttention:
@@ -291,9 +316,11 @@ class TactileAttention:
         cfg = self.cfg
         c, s = np.cos(head_pose[2]), np.sin(head_pose[2])
         world = head_pose[:2] + self.cells @ np.array([[c, s], [-s, c]])
-        contact = cfg.contact_gain * self.contacts.sample(world)
+        nodes = self.contacts.nodes(world)
+        contact = cfg.contact_gain * self.contacts.sample(world, nodes)
         ramp = (t - self.t_last_orient) / cfg.ramp_time
-        sal = contact - cfg.ior_gain * self.ior.sample(world)
+        sal = contact - cfg.ior_gain * self.ior.sample(
+            world, nodes if self.contacts.same_grid(self.ior) else None)
         if noise:
             sal = sal + ramp * self.rng.random(len(world))
         ok = np.ones(len(world), bool) if cfg.attend_beyond_walls else self.arena.inside(world)
