@@ -5,9 +5,14 @@ from __future__ import annotations
 from multipred._optional import require
 
 
+_MODULE = []  # the pybullet module once imported (asked for several times a tick)
+
+
 def pybullet():
     """The pybullet module, or an ImportError naming ``pip install 'multipred[sim]'``."""
-    return require("pybullet", "the WhiskEye simulator")
+    if not _MODULE:
+        _MODULE.append(require("pybullet", "the WhiskEye simulator"))
+    return _MODULE[0]
 
 
 def connect() -> int:

@@ -13,6 +13,7 @@ accumulated in :attr:`WhiskEyeSim.timings` (never in the data, so files stay bit
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -229,7 +230,7 @@ class WhiskEyeSim:
                 c0 = clock()
                 cmd = att.command(t, self.dt, robot)
                 c1 = clock()
-                prev = robot.base_pose()
+                prev = (robot.x, robot.y, robot.theta)
                 robot.move(*cmd)
                 head_pos, head_rot = robot.head_transform()
                 c2 = clock()
@@ -241,7 +242,7 @@ class WhiskEyeSim:
                 touching = wh.contact
                 att.observe(t, head_pose, wh.contact_point[touching],
                             0.5 + 0.5 * np.minimum(1.0, wh.depth[touching] / wh.cfg.contact_depth))
-                odo = self._odometry(odo, prev, robot.base_pose(), drift)
+                odo = self._odometry(odo, prev, (robot.x, robot.y, robot.theta), drift)
                 c5 = clock()
                 T["behaviour"] += (c1 - c0) + (c3 - c2) + (c5 - c4)
                 T["physics"] += c2 - c1
@@ -280,7 +281,27 @@ class WhiskEyeSim:
         return Dataset(meta=info, **out)
 
     def _odometry(self, odo, prev, now, drift):
-        """Integrate the base's motion in its own frame with multiplicative noise and drift."""
+        """Integrate the base's motion in its own frame with multiplicative noise and drift.
+
+        ``odo``, ``prev``, ``now``: (x, y, heading); returns the new odometry pose as a tuple.
+        Scalar arithmetic, in the order of :meth:`_odometry_numpy` (the same bits).
+        """
+        oc = self.odometry_cfg
+        px, py, pth = float(prev[0]), float(prev[1]), float(prev[2])
+        d0, d1 = float(now[0]) - px, float(now[1]) - py
+        dth = (float(now[2]) - pth + math.pi) % (2 * math.pi) - math.pi
+        c, s = math.cos(pth), math.sin(pth)
+        e0, e1, e2 = self.rng.normal(0.0, 1.0, 3).tolist()
+        grow = 1.0 + oc.translation_scale
+        l0 = (c * d0 + s * d1) * (grow + oc.translation_noise * e0)
+        l1 = (-s * d0 + c * d1) * (grow + oc.translation_noise * e1)
+        dth = dth * (1.0 + oc.rotation_scale + oc.rotation_noise * e2) + float(drift) * self.dt
+        ox, oy, oth = float(odo[0]), float(odo[1]), float(odo[2])
+        co, so = math.cos(oth), math.sin(oth)
+        return ox + co * l0 - so * l1, oy + so * l0 + co * l1, oth + dth
+
+    def _odometry_numpy(self, odo, prev, now, drift):
+        """:meth:`_odometry` with NumPy arrays (its twin)."""
         oc = self.odometry_cfg
         d = now[:2] - prev[:2]
         dth = (now[2] - prev[2] + np.pi) % (2 * np.pi) - np.pi

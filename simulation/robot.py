@@ -112,6 +112,7 @@ class Robot:
         self.lift = self.pitch = float(lift)
         self.yaw = 0.0
         self._placed = self._wanted = None  # pose of the bodies in pybullet / asked for
+        self._neck_key = self._head_key = None  # the kept neck and head transforms' keys
         self._make_bodies()
 
     def _make_bodies(self):
@@ -132,24 +133,32 @@ class Robot:
             p.setCollisionFilterGroupMask(body, -1, ROBOT_GROUP, WORLD_MASK, physicsClientId=c)
 
     # -- kinematics ---------------------------------------------------------------------------
+    def _neck_now(self):
+        """Base-frame yaw-joint position and head tilt of the current posture (kept)."""
+        key = (self.lift, self.pitch)
+        if self._neck_key != key:
+            self._neck_key = key
+            self._neck = neck_kinematics(self.geom, self.lift, self.pitch, 0.0)
+        return self._neck
+
     def head_transform(self, x=None, y=None, theta=None, yaw=None):
         """World position and rotation (3 x 3) of the head frame for a configuration.
 
         The last result is remembered (each tick asks for the same configuration several
         times); the arrays returned are read-only.
         """
-        x = self.x if x is None else x
-        y = self.y if y is None else y
-        theta = self.theta if theta is None else theta
-        yaw = self.yaw if yaw is None else yaw
-        key = (self.lift, self.pitch)
-        if getattr(self, "_neck_key", None) != key:
-            self._neck_key = key
-            self._neck = neck_kinematics(self.geom, self.lift, self.pitch, 0.0)
-        full = (x, y, theta, yaw, key)
-        if getattr(self, "_head_key", None) == full:
+        if x is None:
+            x = self.x
+        if y is None:
+            y = self.y
+        if theta is None:
+            theta = self.theta
+        if yaw is None:
+            yaw = self.yaw
+        full = (x, y, theta, yaw, self.lift, self.pitch)
+        if full == self._head_key:
             return self._head
-        pos_b, rot_tilt = self._neck
+        pos_b, rot_tilt = self._neck_now()
         rb = rot_z(theta)
         pos, rot = np.array([x, y, 0.0]) + rb @ pos_b, rb @ rot_tilt @ rot_z(yaw)
         pos.setflags(write=False)
@@ -160,8 +169,7 @@ class Robot:
     @property
     def neck_reach(self) -> float:
         """Horizontal distance from the base centre to the yaw joint in the current posture."""
-        self.head_transform()  # refreshes the cached neck kinematics
-        return float(self._neck[0][0])
+        return float(self._neck_now()[0][0])
 
     def head_pose(self) -> np.ndarray:
         """(x, y, heading) of the head: yaw-joint position and the nose direction."""
@@ -199,13 +207,13 @@ class Robot:
 
     def collides(self, x, y, theta, yaw) -> bool:
         """True if the configuration comes closer than ``clearance`` to the world."""
-        p, c = pybullet(), self.client
         self._wanted = (x, y, theta, yaw)
         if self.arena is not None and self.arena.clearance_bound_at(x, y) > self._free_base:
             pos = self.head_transform(x, y, theta, yaw)[0]
             if self.arena.clearance_bound_at(pos[0], pos[1]) > self._free_head:
                 return False
         self._place(x, y, theta, yaw)
+        p, c = pybullet(), self.client
         for body in (self.base_body, self.head_body):
             if p.getClosestPoints(body, self.world, self.clearance, physicsClientId=c):
                 return True
