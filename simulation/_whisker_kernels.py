@@ -17,10 +17,96 @@ import numpy as np
 from numba import njit
 
 
+@njit(cache=True, inline="always")
+def _segment_point(ax, ay, bx, by, px, py):
+    """2-D distance from point p to the segment a-b."""
+    ux, uy = bx - ax, by - ay
+    uu = ux * ux + uy * uy
+    f = 0.0
+    if uu > 0.0:
+        f = min(1.0, max(0.0, ((px - ax) * ux + (py - ay) * uy) / uu))
+    return math.hypot(px - (ax + f * ux), py - (ay + f * uy))
+
+
+@njit(cache=True, inline="always")
+def _point_box(x, y, hx, hy):
+    """2-D distance from (x, y) to the box [-hx, hx] x [-hy, hy] (0 inside)."""
+    return math.hypot(max(abs(x) - hx, 0.0), max(abs(y) - hy, 0.0))
+
+
+@njit(cache=True)
+def segment_box_distance(ax, ay, bx, by, hx, hy):
+    """2-D distance from the segment a-b to the box [-hx, hx] x [-hy, hy] (0 if they meet).
+
+    The segment is clipped to the box's slabs (Liang-Barsky); if nothing is left, the
+    distance of two disjoint convex shapes is reached at a vertex of one of them: an end of
+    the segment to the box, or a corner of the box to the segment.
+    """
+    t0, t1 = 0.0, 1.0
+    ux, uy = bx - ax, by - ay
+    meets = True
+    for k in range(2):
+        a, u, h = (ax, ux, hx) if k == 0 else (ay, uy, hy)
+        if u == 0.0:
+            if abs(a) > h:
+                meets = False
+        else:
+            lo, hi = (-h - a) / u, (h - a) / u
+            if lo > hi:
+                lo, hi = hi, lo
+            t0, t1 = max(t0, lo), min(t1, hi)
+    if meets and t0 <= t1:
+        return 0.0
+    best = min(_point_box(ax, ay, hx, hy), _point_box(bx, by, hx, hy))
+    for cx in (-hx, hx):
+        for cy in (-hy, hy):
+            best = min(best, _segment_point(ax, ay, bx, by, cx, cy))
+    return best
+
+
+@njit(cache=True)
+def segment_clear(ax, ay, bx, by, margin, near_boxes, near_cylinders, boxes, cylinders):
+    """True if the 2-D segment a-b lies farther than ``margin`` from every listed piece.
+
+    ``boxes`` rows: centre x, y, cos(yaw), sin(yaw), half sizes x, y; ``cylinders`` rows:
+    centre x, y, radius; ``near_boxes`` / ``near_cylinders``: the rows to check.
+    """
+    for q in near_boxes:
+        cx, cy, c, s, hx, hy = boxes[q, 0], boxes[q, 1], boxes[q, 2], boxes[q, 3], \
+            boxes[q, 4], boxes[q, 5]
+        dax, day, dbx, dby = ax - cx, ay - cy, bx - cx, by - cy
+        if segment_box_distance(dax * c + day * s, -dax * s + day * c,
+                                dbx * c + dby * s, -dbx * s + dby * c, hx, hy) <= margin:
+            return False
+    for q in near_cylinders:
+        if _segment_point(ax, ay, bx, by, cylinders[q, 0], cylinders[q, 1]) \
+                - cylinders[q, 2] <= margin:
+            return False
+    return True
+
+
+@njit(cache=True)
+def near_pieces(x, y, reach, boxes, cylinders):
+    """Rows of the boxes and cylinders whose bounding circle comes within ``reach`` of (x, y)."""
+    nb, nc = 0, 0
+    near_b = np.empty(boxes.shape[0], dtype=np.intp)
+    near_c = np.empty(cylinders.shape[0], dtype=np.intp)
+    for q in range(boxes.shape[0]):
+        if math.hypot(boxes[q, 0] - x, boxes[q, 1] - y) <= reach + math.hypot(boxes[q, 4],
+                                                                             boxes[q, 5]):
+            near_b[nb] = q
+            nb += 1
+    for q in range(cylinders.shape[0]):
+        if math.hypot(cylinders[q, 0] - x, cylinders[q, 1] - y) <= reach + cylinders[q, 2]:
+            near_c[nc] = q
+            nc += 1
+    return near_b[:nb], near_c[:nc]
+
+
 @njit(cache=True)
 def tick_rays(drive, prev, contact, probe_step, splay, base, fwd, lat, length, seg,
-              half_segment, grid_x0, grid_y0, grid, grid_step, slack, cand, protract, d, ex,
-              starts, stops, rays):
+              half_segment, grid_x0, grid_y0, grid, grid_step, slack, head_x, head_y, reach,
+              boxes, cylinders, margin, cand, protract, d, ex, starts, stops, rays):
     """Proposed angles, shaft directions and the ray segments that may touch something.
 
     Parameters
@@ -41,6 +127,12 @@ def tick_rays(drive, prev, contact, probe_step, splay, base, fwd, lat, length, s
     grid_x0, grid_y0, grid, grid_step, slack
         The arena's clearance grid (:meth:`simulation.arenas.Arena.clearance_bound`: the value
         at the nearest node minus ``slack``).
+    head_x, head_y, reach
+        The head's position and the farthest any shaft point lies from it.
+    boxes, cylinders, margin
+        The arena's pieces (rows as in :func:`segment_clear`) and the ray margin: a segment
+        that the grid does not prove clear is cast only if it comes within ``margin`` of a
+        piece in 2-D (pieces as prisms of any height).
     cand, protract, d, ex, starts, stops, rays
         Outputs: proposed angles (n,), protracting flags (n,), shaft directions and in-plane
         retraction directions (n, 3), the segments to cast (first rows of (n * k, 3)) and
@@ -50,12 +142,13 @@ def tick_rays(drive, prev, contact, probe_step, splay, base, fwd, lat, length, s
     -------
     int
         Number of rays to cast (a segment whose midpoint lies within its half length plus the
-        margin of the floor, or of a piece by the grid's bound), or -1 when a midpoint lies
-        off the grid (the caller then decides the tick without this kernel).
+        margin of the floor, or that comes within the margin of a piece), or -1 when a
+        midpoint lies off the grid (the caller then decides the tick without this kernel).
     """
     n = prev.shape[0]
     k = seg.shape[0] - 1
     nx, ny = grid.shape
+    near_b, near_c = near_pieces(head_x, head_y, reach + margin, boxes, cylinders)
     count = 0
     for w in range(n):
         c = drive
@@ -78,14 +171,15 @@ def tick_rays(drive, prev, contact, probe_step, splay, base, fwd, lat, length, s
             e0 = base[w, 0] + hi * d[w, 0]
             e1 = base[w, 1] + hi * d[w, 1]
             e2 = base[w, 2] + hi * d[w, 2]
-            reach = half_segment[r]
-            cast = 0.5 * (s2 + e2) <= reach
+            half = half_segment[r]
+            cast = 0.5 * (s2 + e2) <= half
             if not cast:
                 i = int(np.rint((0.5 * (s0 + e0) - grid_x0) / grid_step))
                 jj = int(np.rint((0.5 * (s1 + e1) - grid_y0) / grid_step))
                 if i < 0 or i >= nx or jj < 0 or jj >= ny:
                     return -1
-                cast = grid[i, jj] - slack <= reach
+                cast = grid[i, jj] - slack <= half and not segment_clear(
+                    s0, s1, e0, e1, margin, near_b, near_c, boxes, cylinders)
             if cast:
                 starts[count, 0], starts[count, 1], starts[count, 2] = s0, s1, s2
                 stops[count, 0], stops[count, 1], stops[count, 2] = e0, e1, e2
