@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from multipred._optional import require
 
-
 _MODULE = []  # the pybullet module once imported (asked for several times a tick)
 
 
