@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-from multipred._optional import require
+import sys
 
-_MODULE = []  # the pybullet module once imported (asked for several times a tick)
+from multipred._optional import require
 
 
 def pybullet():
     """The pybullet module, or an ImportError naming ``pip install 'multipred[sim]'``."""
-    if not _MODULE:
-        _MODULE.append(require("pybullet", "the WhiskEye simulator"))
-    return _MODULE[0]
+    module = sys.modules.get("pybullet")  # asked for several times a tick: skip the import
+    return module if module is not None else require("pybullet", "the WhiskEye simulator")
 
 
 def connect() -> int:
