@@ -124,6 +124,25 @@ class Arena:
             )
         return self._cache
 
+    def piece_table(self):
+        """The pieces as rows for the compiled geometry of :mod:`simulation._kernels` (kept).
+
+        Returns ``(boxes, box_links, cylinders, cylinder_links)``: boxes as rows ``x, y,
+        cos(yaw), sin(yaw), half size x, half size y`` (B, 6), cylinders as rows ``x, y,
+        radius`` (C, 3), and for each row its piece's number in :attr:`pieces` (the link index
+        in the body :meth:`build` makes).
+        """
+        if getattr(self, "_table", None) is None:
+            kinds = np.array([piece.kind for piece in self.pieces], dtype=object)
+            bc, byaw, bh, cc, cr = self._arrays()
+            boxes = np.column_stack([bc, np.cos(byaw), np.sin(byaw), bh]).reshape(-1, 6)
+            self._table = (np.ascontiguousarray(boxes, dtype=np.float64),
+                           np.flatnonzero(kinds == "box").astype(np.intp),
+                           np.ascontiguousarray(np.column_stack([cc, cr]).reshape(-1, 3),
+                                                dtype=np.float64),
+                           np.flatnonzero(kinds == "cylinder").astype(np.intp))
+        return self._table
+
     def distance(self, points) -> np.ndarray:
         """2-D distance from each point to the nearest piece (negative inside a piece)."""
         pts = np.atleast_2d(np.asarray(points, dtype=np.float64))[:, :2]

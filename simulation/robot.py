@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from simulation._kernels import pieces_within
 from simulation._pb import pybullet
 
 ROBOT_GROUP = 2   # collision filter group of the robot's bodies
@@ -206,7 +207,12 @@ class Robot:
             self._place(*self._wanted)
 
     def collides(self, x, y, theta, yaw) -> bool:
-        """True if the configuration comes closer than ``clearance`` to the world."""
+        """True if the configuration comes closer than ``clearance`` to the world.
+
+        With the ``arena``, pybullet is asked only about the pieces within the base's or the
+        head's bounding radius plus the clearance and a centimetre (exact 2-D distances): the
+        others cannot be that close, so the answer is the same as for the whole world.
+        """
         self._wanted = (x, y, theta, yaw)
         if self.arena is not None and self.arena.clearance_bound_at(x, y) > self._free_base:
             pos = self.head_transform(x, y, theta, yaw)[0]
@@ -214,9 +220,21 @@ class Robot:
                 return False
         self._place(x, y, theta, yaw)
         p, c = pybullet(), self.client
-        for body in (self.base_body, self.head_body):
-            if p.getClosestPoints(body, self.world, self.clearance, physicsClientId=c):
-                return True
+        if self.arena is None:
+            for body in (self.base_body, self.head_body):
+                if p.getClosestPoints(body, self.world, self.clearance, physicsClientId=c):
+                    return True
+            return False
+        # only the pieces that may come within the clearance are asked about (a query of the
+        # whole world runs the narrow phase on every piece)
+        table = self.arena.piece_table()
+        pos = self.head_transform(x, y, theta, yaw)[0]
+        for body, (bx, by), free in ((self.base_body, (x, y), self._free_base),
+                                     (self.head_body, (pos[0], pos[1]), self._free_head)):
+            for link in pieces_within(float(bx), float(by), free, *table).tolist():
+                if p.getClosestPoints(body, self.world, self.clearance, linkIndexB=link,
+                                      physicsClientId=c):
+                    return True
         return False
 
     def reset(self, x, y, theta, yaw=0.0):

@@ -33,8 +33,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from simulation._bisect import bisect_contact
+from simulation._kernels import tick_contacts, tick_rays
 from simulation._pb import pybullet
-from simulation._whisker_kernels import tick_contacts, tick_rays
 from simulation.arenas import GRID_STEP
 from simulation.robot import WORLD_MASK
 
@@ -141,15 +141,6 @@ def _drive_at(cfg: WhiskerConfig, t: float) -> float:
     return min(max(raw, -cfg.joint_limit), cfg.joint_limit)
 
 
-def _piece_rows(arena):
-    """The arena's boxes (x, y, cos yaw, sin yaw, half sizes) and cylinders (x, y, radius)."""
-    bc, byaw, bh, cc, cr = arena._arrays()
-    boxes = np.column_stack([bc, np.cos(byaw), np.sin(byaw), bh]).reshape(-1, 6)
-    cylinders = np.column_stack([cc, cr]).reshape(-1, 3)
-    return np.ascontiguousarray(boxes, dtype=np.float64), \
-        np.ascontiguousarray(cylinders, dtype=np.float64)
-
-
 def deflection(depth, s, n_x, n_y, gain: float = 10.0):
     """The model's deflection signal: ``gain * depth / (s + 0.1) * (n_x, n_y)``."""
     k = gain * np.maximum(depth, 0.0) / (np.asarray(s) + 0.1)
@@ -196,7 +187,6 @@ class WhiskerArray:
         self._buffers = (np.empty((n_rays, 3)), np.empty((n_rays, 3)), np.empty(n_rays, np.intp))
         self._no_hits = (np.empty(0, np.intp), np.empty(0), np.empty((0, 3)), np.empty((0, 3)))
         self._world_key = self._world_value = None
-        self._pieces = None if arena is None else _piece_rows(arena)
 
     # -- geometry in the world ---------------------------------------------------------------
     def _world(self, head_pos, head_rot):
@@ -277,7 +267,7 @@ class WhiskerArray:
     def step(self, t: float, head_pos, head_rot) -> None:
         """Advance the whiskers to time ``t`` with the head at ``head_pos`` / ``head_rot``.
 
-        With an ``arena``, runs the compiled kernels of :mod:`simulation._whisker_kernels`
+        With an ``arena``, runs the compiled kernels of :mod:`simulation._kernels`
         around one ``rayTestBatch``; without one (or when a shaft reaches off the arena's
         clearance grid) its twin :meth:`step_numpy`. Both give the same bits.
         """
@@ -302,7 +292,7 @@ class WhiskerArray:
         buf = self._buffers
         cand, protract, d, ex = (np.empty(N_WHISKERS), np.empty(N_WHISKERS, dtype=bool),
                                  np.empty((N_WHISKERS, 3)), np.empty((N_WHISKERS, 3)))
-        boxes, cylinders = self._pieces
+        boxes, _, cylinders, _ = self.arena.piece_table()
         n_rays = tick_rays(drive, prev, held, cfg.probe_step, cfg.splay, base, fwd, lat,
                            lay["length"], self._seg, self._half_segment, x0, y0, grid,
                            GRID_STEP, GRID_SLACK, float(head_pos[0]), float(head_pos[1]),

@@ -3,14 +3,14 @@
 import numpy as np
 import pytest
 
-from simulation._whisker_kernels import segment_box_distance, segment_clear
+from simulation._kernels import segment_box_distance, segment_clear
 
 pytest.importorskip("pybullet")
 
 from simulation import WhiskEyeSim, sim_arena
 from simulation.arenas import Arena, box, cylinder
 from simulation.attention import WorldMemory
-from simulation.whiskers import RAY_MARGIN, WhiskerArray, _piece_rows
+from simulation.whiskers import RAY_MARGIN, WhiskerArray
 
 
 def _oracle_segment_distance(arena, a, b, n=4001):
@@ -43,7 +43,7 @@ def test_segment_clear_agrees_with_the_sampled_distance_to_every_piece():
     pieces = [box(0.3, -0.2, 0.4, 0.05, (1, 1, 1, 1), yaw=0.4), cylinder(-0.4, 0.3, 0.12, (1, 1, 1, 1)),
               box(-0.1, 0.6, 0.1, 0.3, (1, 1, 1, 1), yaw=-1.1)]
     arena = Arena("t", "-", ("rect", -3, 3, -3, 3), pieces)
-    boxes, cylinders = _piece_rows(arena)
+    boxes, _, cylinders, _ = arena.piece_table()
     every_b, every_c = np.arange(len(boxes)), np.arange(len(cylinders))
     outcomes = set()
     for _ in range(400):
@@ -125,3 +125,24 @@ def test_bodies_follow_the_robot_after_sync():
                            (robot.base_body, [robot.x, robot.y])):
             pos, _ = p.getBasePositionAndOrientation(body, physicsClientId=sim.client)
             np.testing.assert_allclose(pos[:len(want)], want, atol=1e-9)
+
+
+def test_collision_checks_of_nearby_pieces_answer_as_the_whole_world():
+    """Robot.collides with the arena (near pieces only) against the query of every piece."""
+    rng = np.random.default_rng(13)
+    with WhiskEyeSim(sim_arena(), seed=0) as sim:
+        robot, arena = sim.robot, sim.arena
+        answers = []
+        for _ in range(150):
+            # poses near the pieces, where the answer is not decided by the grid alone
+            piece = arena.pieces[int(rng.integers(len(arena.pieces)))]
+            cfg = (piece.x + rng.normal(0, 0.35), piece.y + rng.normal(0, 0.35),
+                   rng.uniform(-np.pi, np.pi), rng.uniform(-1.5, 1.5))
+            robot.arena = arena
+            near = robot.collides(*cfg)
+            robot.arena = None
+            answers.append((near, robot.collides(*cfg)))
+        robot.arena = arena
+    got, want = np.array(answers).T
+    np.testing.assert_array_equal(got, want)
+    assert 10 < got.sum() < len(got) - 10  # both answers occur

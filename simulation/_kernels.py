@@ -1,12 +1,18 @@
-"""Numba kernels of one whisker tick: the rays to cast, and contacts from the rays' first hits.
+"""Numba kernels of the simulator's geometry: the whisker tick and distances to the pieces.
 
-They do, whisker by whisker, the same floating-point operations in the same order as the NumPy
-formulation in :meth:`simulation.whiskers.WhiskerArray.step_numpy` (their twin): products are
-rounded one by one (Numba contracts nothing into fused multiply-adds without ``fastmath``),
-three-term dot products add left to right as NumPy's ``sum(1)`` does for three columns, and
-``math.cos`` / ``math.sin`` are the C library's, as NumPy's float64 ``cos`` / ``sin`` are. So both
-give the same bits, which the tests check; the kernels only save NumPy's per-call overhead on
-24-row arrays, several dozen calls a tick.
+The whisker tick (:func:`tick_rays`, :func:`tick_contacts`) does, whisker by whisker, the same
+floating-point operations in the same order as the NumPy formulation in
+:meth:`simulation.whiskers.WhiskerArray.step_numpy` (its twin): products are rounded one by one
+(Numba contracts nothing into fused multiply-adds without ``fastmath``), three-term dot
+products add left to right as NumPy's ``sum(1)`` does for three columns, and ``math.cos`` /
+``math.sin`` are the C library's, as NumPy's float64 ``cos`` / ``sin`` are. So both give the
+same bits, which the tests check; the kernels save NumPy's per-call overhead on 24-row arrays,
+several dozen calls a tick.
+
+The 2-D distances to the arena's pieces (boxes as rows ``x, y, cos yaw, sin yaw, half size x,
+half size y``; cylinders as rows ``x, y, radius``; pieces as prisms of any height) only decide
+which pybullet queries can be left out: a ray or a distance query is skipped only where the
+distance exceeds a margin of a centimetre, far beyond any rounding.
 """
 
 from __future__ import annotations
@@ -101,6 +107,24 @@ def near_pieces(x, y, reach, boxes, cylinders):
             near_c[nc] = q
             nc += 1
     return near_b[:nb], near_c[:nc]
+
+
+@njit(cache=True)
+def pieces_within(x, y, limit, boxes, box_links, cylinders, cylinder_links):
+    """Link numbers (ascending) of the pieces within ``limit`` of the point (x, y) in 2-D."""
+    near = np.empty(boxes.shape[0] + cylinders.shape[0], dtype=np.intp)
+    count = 0
+    for q in range(boxes.shape[0]):
+        dx, dy = x - boxes[q, 0], y - boxes[q, 1]
+        c, s = boxes[q, 2], boxes[q, 3]
+        if _point_box(dx * c + dy * s, -dx * s + dy * c, boxes[q, 4], boxes[q, 5]) <= limit:
+            near[count] = box_links[q]
+            count += 1
+    for q in range(cylinders.shape[0]):
+        if math.hypot(x - cylinders[q, 0], y - cylinders[q, 1]) - cylinders[q, 2] <= limit:
+            near[count] = cylinder_links[q]
+            count += 1
+    return np.sort(near[:count])
 
 
 @njit(cache=True)
