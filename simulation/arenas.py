@@ -183,10 +183,14 @@ class Arena:
 
     def clearance_bound_at(self, x: float, y: float) -> float:
         """:meth:`clearance_bound` of the one point (x, y), without array overhead."""
-        x0, y0, values = self._grid_values()
+        grid = getattr(self, "_grid", None)
+        if grid is None:
+            grid = self._grid_values()
+        x0, y0, values = grid
         fi, fj = (x - x0) / GRID_STEP + 0.5, (y - y0) / GRID_STEP + 0.5
-        if 0.0 <= fi < values.shape[0] and 0.0 <= fj < values.shape[1]:  # int(): nearest node
-            return float(values[int(fi), int(fj)]) - GRID_STEP * 0.7072
+        nx, ny = values.shape
+        if 0.0 <= fi < nx and 0.0 <= fj < ny:  # int(): nearest node
+            return values.item(int(fi), int(fj)) - GRID_STEP * 0.7072
         return float(self.distance([[x, y]])[0])
 
     def _grid_values(self):

@@ -220,6 +220,7 @@ class WhiskEyeSim:
         bar = progress_bar(total=n, enable=bool(progress), desc=meta.get("set", "record")
                            if meta else "record", unit="sample") if own_bar else progress
         k, taken, clock = 0, 0, time.perf_counter
+        no_points, no_strengths = np.zeros((0, 3)), np.zeros(0)  # what untouched whiskers give
         try:
             while taken < n:
                 while schedule and schedule[0][0] <= taken:
@@ -240,8 +241,11 @@ class WhiskEyeSim:
                 c4 = clock()
                 head_pose = robot.head_pose()
                 touching = wh.contact
-                att.observe(t, head_pose, wh.contact_point[touching],
-                            0.5 + 0.5 * np.minimum(1.0, wh.depth[touching] / wh.cfg.contact_depth))
+                if touching.any():
+                    att.observe(t, head_pose, wh.contact_point[touching], 0.5 + 0.5 * np.minimum(
+                        1.0, wh.depth[touching] / wh.cfg.contact_depth))
+                else:
+                    att.observe(t, head_pose, no_points, no_strengths)
                 odo = self._odometry(odo, prev, (robot.x, robot.y, robot.theta), drift)
                 c5 = clock()
                 T["behaviour"] += (c1 - c0) + (c3 - c2) + (c5 - c4)
