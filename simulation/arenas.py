@@ -193,6 +193,11 @@ class Arena:
             return values.item(int(fi), int(fj)) - GRID_STEP * 0.7072
         return float(self.distance([[x, y]])[0])
 
+    def clearance_grid(self):
+        """``(x0, y0, values)``: the grid behind :meth:`clearance_bound` (node (i, j) at
+        ``(x0 + i GRID_STEP, y0 + j GRID_STEP)``, capped distances; computed once)."""
+        return self._grid_values()
+
     def _grid_values(self):
         grid = getattr(self, "_grid", None)
         if grid is None:

@@ -288,7 +288,7 @@ class WhiskerArray:
             self.contact_point = np.zeros((N_WHISKERS, 3))
             return
         base, fwd, lat, nrm = self._world(head_pos, head_rot)
-        x0, y0, grid = self.arena._grid_values()
+        x0, y0, grid = self.arena.clearance_grid()
         buf = self._buffers
         cand, protract, d, ex = (np.empty(N_WHISKERS), np.empty(N_WHISKERS, dtype=bool),
                                  np.empty((N_WHISKERS, 3)), np.empty((N_WHISKERS, 3)))

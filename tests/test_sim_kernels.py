@@ -146,3 +146,32 @@ def test_collision_checks_of_nearby_pieces_answer_as_the_whole_world():
     got, want = np.array(answers).T
     np.testing.assert_array_equal(got, want)
     assert 10 < got.sum() < len(got) - 10  # both answers occur
+
+
+def test_a_shaft_off_the_clearance_grid_falls_back_to_the_twin(monkeypatch):
+    """Whiskers reaching past the grid's edge (half a metre beyond the boundary) are decided
+    by the NumPy twin, which gives what the twin alone gives."""
+    arena = Arena("t", "-", ("rect", -1, 1, -1, 1), [cylinder(-1.5, 0.1, 0.04, (1, 1, 1, 1))])
+    twin_calls = []
+    real_twin = WhiskerArray.step_numpy
+
+    def counting_twin(self, *args):
+        twin_calls.append(1)
+        real_twin(self, *args)
+
+    runs = []
+    for name, method in (("step_numpy", counting_twin), ("step", real_twin)):
+        monkeypatch.setattr(WhiskerArray, name, method)
+        with WhiskEyeSim(arena, seed=0) as sim:
+            sim.robot.reset(-1.1, 0.0, np.pi)  # past the boundary: the grid ends 0.5 m out
+            pos, rot = sim.robot.head_transform()
+            wh, ticks = sim.whiskers, []
+            for k in range(1, 41):
+                wh.step(k / 40, pos, rot)
+                ticks.append(np.concatenate([wh.theta, wh.depth, wh.defl.ravel(),
+                                             wh.contact_point.ravel(), wh.contact]))
+        runs.append((np.array(ticks), len(twin_calls)))
+    (fast, fallbacks), (twin, _) = runs
+    assert fallbacks > 0  # the compiled tick handed those ticks to the twin
+    assert fast.tobytes() == twin.tobytes()
+    assert fast[:, 24:48].max() > 0  # the whiskers touched the cylinder
