@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import sys
+
 from multipred._optional import require
 
 
 def pybullet():
     """The pybullet module, or an ImportError naming ``pip install 'multipred[sim]'``."""
-    return require("pybullet", "the WhiskEye simulator")
+    module = sys.modules.get("pybullet")  # asked for several times a tick: skip the import
+    return module if module is not None else require("pybullet", "the WhiskEye simulator")
 
 
 def connect() -> int:

@@ -124,6 +124,25 @@ class Arena:
             )
         return self._cache
 
+    def piece_table(self):
+        """The pieces as rows for the compiled geometry of :mod:`simulation._kernels` (kept).
+
+        Returns ``(boxes, box_links, cylinders, cylinder_links)``: boxes as rows ``x, y,
+        cos(yaw), sin(yaw), half size x, half size y`` (B, 6), cylinders as rows ``x, y,
+        radius`` (C, 3), and for each row its piece's number in :attr:`pieces` (the link index
+        in the body :meth:`build` makes).
+        """
+        if getattr(self, "_table", None) is None:
+            kinds = np.array([piece.kind for piece in self.pieces], dtype=object)
+            bc, byaw, bh, cc, cr = self._arrays()
+            boxes = np.column_stack([bc, np.cos(byaw), np.sin(byaw), bh]).reshape(-1, 6)
+            self._table = (np.ascontiguousarray(boxes, dtype=np.float64),
+                           np.flatnonzero(kinds == "box").astype(np.intp),
+                           np.ascontiguousarray(np.column_stack([cc, cr]).reshape(-1, 3),
+                                                dtype=np.float64),
+                           np.flatnonzero(kinds == "cylinder").astype(np.intp))
+        return self._table
+
     def distance(self, points) -> np.ndarray:
         """2-D distance from each point to the nearest piece (negative inside a piece)."""
         pts = np.atleast_2d(np.asarray(points, dtype=np.float64))[:, :2]
@@ -164,11 +183,20 @@ class Arena:
 
     def clearance_bound_at(self, x: float, y: float) -> float:
         """:meth:`clearance_bound` of the one point (x, y), without array overhead."""
-        x0, y0, values = self._grid_values()
+        grid = getattr(self, "_grid", None)
+        if grid is None:
+            grid = self._grid_values()
+        x0, y0, values = grid
         fi, fj = (x - x0) / GRID_STEP + 0.5, (y - y0) / GRID_STEP + 0.5
-        if 0.0 <= fi < values.shape[0] and 0.0 <= fj < values.shape[1]:  # int(): nearest node
-            return float(values[int(fi), int(fj)]) - GRID_STEP * 0.7072
+        nx, ny = values.shape
+        if 0.0 <= fi < nx and 0.0 <= fj < ny:  # int(): nearest node
+            return values.item(int(fi), int(fj)) - GRID_STEP * 0.7072
         return float(self.distance([[x, y]])[0])
+
+    def clearance_grid(self):
+        """``(x0, y0, values)``: the grid behind :meth:`clearance_bound` (node (i, j) at
+        ``(x0 + i GRID_STEP, y0 + j GRID_STEP)``, capped distances; computed once)."""
+        return self._grid_values()
 
     def _grid_values(self):
         grid = getattr(self, "_grid", None)

@@ -21,10 +21,12 @@ cameras) and are filtered out of the whisker rays.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from simulation._kernels import pieces_within
 from simulation._pb import pybullet
 
 ROBOT_GROUP = 2   # collision filter group of the robot's bodies
@@ -110,6 +112,8 @@ class Robot:
         self.x = self.y = self.theta = 0.0
         self.lift = self.pitch = float(lift)
         self.yaw = 0.0
+        self._placed = self._wanted = None  # pose of the bodies in pybullet / asked for
+        self._neck_key = self._head_key = None  # the kept neck and head transforms' keys
         self._make_bodies()
 
     def _make_bodies(self):
@@ -130,24 +134,32 @@ class Robot:
             p.setCollisionFilterGroupMask(body, -1, ROBOT_GROUP, WORLD_MASK, physicsClientId=c)
 
     # -- kinematics ---------------------------------------------------------------------------
+    def _neck_now(self):
+        """Base-frame yaw-joint position and head tilt of the current posture (kept)."""
+        key = (self.lift, self.pitch)
+        if self._neck_key != key:
+            self._neck_key = key
+            self._neck = neck_kinematics(self.geom, self.lift, self.pitch, 0.0)
+        return self._neck
+
     def head_transform(self, x=None, y=None, theta=None, yaw=None):
         """World position and rotation (3 x 3) of the head frame for a configuration.
 
         The last result is remembered (each tick asks for the same configuration several
         times); the arrays returned are read-only.
         """
-        x = self.x if x is None else x
-        y = self.y if y is None else y
-        theta = self.theta if theta is None else theta
-        yaw = self.yaw if yaw is None else yaw
-        key = (self.lift, self.pitch)
-        if getattr(self, "_neck_key", None) != key:
-            self._neck_key = key
-            self._neck = neck_kinematics(self.geom, self.lift, self.pitch, 0.0)
-        full = (x, y, theta, yaw, key)
-        if getattr(self, "_head_key", None) == full:
+        if x is None:
+            x = self.x
+        if y is None:
+            y = self.y
+        if theta is None:
+            theta = self.theta
+        if yaw is None:
+            yaw = self.yaw
+        full = (x, y, theta, yaw, self.lift, self.pitch)
+        if full == self._head_key:
             return self._head
-        pos_b, rot_tilt = self._neck
+        pos_b, rot_tilt = self._neck_now()
         rb = rot_z(theta)
         pos, rot = np.array([x, y, 0.0]) + rb @ pos_b, rb @ rot_tilt @ rot_z(yaw)
         pos.setflags(write=False)
@@ -158,8 +170,7 @@ class Robot:
     @property
     def neck_reach(self) -> float:
         """Horizontal distance from the base centre to the yaw joint in the current posture."""
-        self.head_transform()  # refreshes the cached neck kinematics
-        return float(self._neck[0][0])
+        return float(self._neck_now()[0][0])
 
     def head_pose(self) -> np.ndarray:
         """(x, y, heading) of the head: yaw-joint position and the nose direction."""
@@ -171,6 +182,11 @@ class Robot:
 
     # -- collision-checked motion ---------------------------------------------------------------
     def _place(self, x, y, theta, yaw):
+        """Put the bodies at a configuration (nothing to do when they stand there already)."""
+        placed = _PLACED.pack(x, y, theta, yaw, self.lift, self.pitch)  # bit-exact key
+        if placed == self._placed:
+            return
+        self._placed = placed
         p, c = pybullet(), self.client
         p.resetBasePositionAndOrientation(
             self.base_body, [x, y, self.geom.base_height / 2 + 0.01],
@@ -179,17 +195,46 @@ class Robot:
         quat = _quat_from_matrix(rot)
         p.resetBasePositionAndOrientation(self.head_body, pos.tolist(), quat, physicsClientId=c)
 
+    def sync(self) -> None:
+        """Put the bodies where the last :meth:`collides`, :meth:`reset` or :meth:`move` left
+        them.
+
+        Those place the bodies in pybullet only when a distance query needs them there (a
+        configuration that the arena proves clear is not placed), so call this before
+        anything else reads the bodies' poses from pybullet.
+        """
+        if self._wanted is not None:
+            self._place(*self._wanted)
+
     def collides(self, x, y, theta, yaw) -> bool:
-        """True if the configuration comes closer than ``clearance`` to the world."""
-        p, c = pybullet(), self.client
-        self._place(x, y, theta, yaw)
+        """True if the configuration comes closer than ``clearance`` to the world.
+
+        With the ``arena``, pybullet is asked only about the pieces within the base's or the
+        head's bounding radius plus the clearance and a centimetre (exact 2-D distances): the
+        others cannot be that close, so the answer is the same as for the whole world.
+        """
+        self._wanted = (x, y, theta, yaw)
         if self.arena is not None and self.arena.clearance_bound_at(x, y) > self._free_base:
             pos = self.head_transform(x, y, theta, yaw)[0]
             if self.arena.clearance_bound_at(pos[0], pos[1]) > self._free_head:
                 return False
-        for body in (self.base_body, self.head_body):
-            if p.getClosestPoints(body, self.world, self.clearance, physicsClientId=c):
-                return True
+        self._place(x, y, theta, yaw)
+        p, c = pybullet(), self.client
+        if self.arena is None:
+            for body in (self.base_body, self.head_body):
+                if p.getClosestPoints(body, self.world, self.clearance, physicsClientId=c):
+                    return True
+            return False
+        # only the pieces that may come within the clearance are asked about (a query of the
+        # whole world runs the narrow phase on every piece)
+        table = self.arena.piece_table()
+        pos = self.head_transform(x, y, theta, yaw)[0]
+        for body, (bx, by), free in ((self.base_body, (x, y), self._free_base),
+                                     (self.head_body, (pos[0], pos[1]), self._free_head)):
+            for link in pieces_within(float(bx), float(by), free, *table).tolist():
+                if p.getClosestPoints(body, self.world, self.clearance, linkIndexB=link,
+                                      physicsClientId=c):
+                    return True
         return False
 
     def reset(self, x, y, theta, yaw=0.0):
@@ -226,8 +271,12 @@ class Robot:
                 if not self.collides(*cfg):
                     self.x, self.y = cfg[0], cfg[1]
                     return False
-        self._place(x0, y0, t0, w0)
+        self._wanted = (x0, y0, t0, w0)
         return False
+
+
+#: the bits of a placed configuration (x, y, theta, yaw, lift, pitch)
+_PLACED = struct.Struct("6d")
 
 
 def _quat_from_matrix(r: np.ndarray) -> list[float]:
