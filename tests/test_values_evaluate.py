@@ -289,3 +289,25 @@ def test_a_sim_suite_without_set_3_has_no_roc():
         m, arrays = evaluate_model(Toy(PROFILE, 0, (1, 1, 1)), t, p, PROFILE, "sim")
         assert "roc_2_3" not in m and not any(k.startswith("roc/") for k in arrays)
         assert m["viewcells"]["threshold_source"] == "quantile"
+
+
+class FarDistances(Toy):
+    """Distances beyond every ROC threshold: no pair is ever a candidate, so the precision (and
+    with it the precision-recall AUC) is undefined at every threshold."""
+
+    def distances(self, query, reference, tags=("", "")):
+        return correlation_distances(_toy_z(query), _toy_z(reference)) + 3.0
+
+
+def test_a_non_finite_roc_summary_value_is_written_as_null():
+    tests, poses = _sets()
+    m, arrays = evaluate_model(FarDistances(PROFILE, 0, (1, 1, 1)), tests, poses, PROFILE, "sim")
+    roc = place_recognition_roc(arrays["roc/distances"].astype(np.float64), poses["test2"], None,
+                                poses["test3"], metric="precomputed", pose_threshold=0.25,
+                                thresholds=np.linspace(0.001, 1, 40))
+    summary = roc.summary()
+    undefined = [k for k, v in summary.items() if not np.isfinite(v)]
+    assert "precision" in undefined and "pr_auc" in undefined
+    for k, v in summary.items():
+        assert (m["roc_2_3"][k] is None) if k in undefined else m["roc_2_3"][k] == pytest.approx(v)
+    json.dumps(m["roc_2_3"], allow_nan=False)  # strict JSON: no NaN literal
