@@ -93,7 +93,12 @@ def test_trial_report_over_seeds_gives_intervals_and_target_verdicts(tmp_path):
                     "multipred-tactile": row(0.8)},
                 2: {"odometry": row(1.0), "multipred-both": row(0.45),
                     "multipred-tactile": row(1.1)}}
+    per_seed[0]["multipred-visual"] = row(0.1)   # spread: the t interval would reach below 0
+    per_seed[1]["multipred-visual"] = row(3.0)
+    per_seed[2]["multipred-visual"] = row(0.2)
     m = write_trial_report(tmp_path, per_seed, profile=get_profile("quick"))
+    vis = m["rows"]["multipred-visual"]["ate_rmse"]
+    assert vis["ci95"][0] == 0.0 and vis["ci95"][1] > vis["mean"]   # an ATE is never negative
     both = m["rows"]["multipred-both"]["ate_rmse"]
     assert both["mean"] == pytest.approx(np.mean([0.4, 0.6, 0.45]))
     lo, hi = both["ci95"]

@@ -167,8 +167,9 @@ def summarise(per_seed: dict) -> dict:
             "closures": [m["loop_closures"]["n"] for m in ms],
             "latency_median_ms": [m["latency_ms"]["median"] for m in ms],
         }
+        # the range each quantity can take: an interval is clipped to it
         bounds = {"precision": (0.0, 1.0), "recall": (0.0, 1.0)}
-        rows[name] = {k: across(v, bounds.get(k)) for k, v in pick.items()}
+        rows[name] = {k: across(v, bounds.get(k, (0.0, math.inf))) for k, v in pick.items()}
         rows[name]["view_threshold"] = [m.get("view_threshold") for m in ms]
     return rows
 
@@ -197,7 +198,8 @@ def write_trial_report(out: Path, per_seed: dict, *, profile: Profile, command=N
     if any_m:
         from multipred.experiments.seeds import across
 
-        oa = across([next(iter(per_seed[s].values()))["odometry"]["ate_rmse"] for s in seeds])
+        oa = across([next(iter(per_seed[s].values()))["odometry"]["ate_rmse"] for s in seeds],
+                    (0.0, math.inf))
         lines += [f"What the data holds: the run's odometry alone has an ATE of {_fmt(oa)} m.",
                   ""]
     lines += [("| row | ATE (m) | ATE / odometry | RPE (m) | precision | recall | closures | "
