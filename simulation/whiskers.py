@@ -264,6 +264,13 @@ class WhiskerArray:
         return self.arena.clearance_bound_at(head_pos[0], head_pos[1]) > self._reach
 
     # -- the tick -----------------------------------------------------------------------------
+    def _release(self, cand):
+        """Every whisker free at the angles ``cand``: no contact, depth, deflection or point."""
+        self.theta, self.contact = cand, np.zeros(N_WHISKERS, dtype=bool)
+        self.depth = np.zeros(N_WHISKERS)
+        self.defl = np.zeros((N_WHISKERS, 2))
+        self.contact_point = np.zeros((N_WHISKERS, 3))
+
     def step(self, t: float, head_pos, head_rot) -> None:
         """Advance the whiskers to time ``t`` with the head at ``head_pos`` / ``head_rot``.
 
@@ -282,10 +289,7 @@ class WhiskerArray:
             if held.any():
                 held = (cand > prev) & held
                 cand[held] = np.minimum(drive, prev[held] + cfg.probe_step)
-            self.theta, self.contact = cand, np.zeros(N_WHISKERS, dtype=bool)
-            self.depth = np.zeros(N_WHISKERS)
-            self.defl = np.zeros((N_WHISKERS, 2))
-            self.contact_point = np.zeros((N_WHISKERS, 3))
+            self._release(cand)
             return
         base, fwd, lat, nrm = self._world(head_pos, head_rot)
         x0, y0, grid = self.arena.clearance_grid()
@@ -334,10 +338,7 @@ class WhiskerArray:
         if held.any():
             cand[held] = np.minimum(drive[held], prev[held] + cfg.probe_step)
         if self.out_of_reach(head_pos):  # nothing touched: free whiskers follow the drive
-            self.theta, self.contact = cand, np.zeros(N_WHISKERS, dtype=bool)
-            self.depth = np.zeros(N_WHISKERS)
-            self.defl = np.zeros((N_WHISKERS, 2))
-            self.contact_point = np.zeros((N_WHISKERS, 3))
+            self._release(cand)
             return
         base, fwd, lat, nrm = self._world(head_pos, head_rot)
         d, ex = self._direction(cand, fwd, lat)
