@@ -127,6 +127,16 @@ def pieces_within(x, y, limit, boxes, box_links, cylinders, cylinder_links):
     return np.sort(near[:count])
 
 
+@njit(cache=True, inline="always")
+def _shaft_frame(w, angle, splay, fwd, lat, d, ex):
+    """Whisker ``w``'s shaft direction ``d[w]`` and its in-plane normal ``ex[w]`` at ``angle``."""
+    phi = splay - angle
+    cs, sn = math.cos(phi), math.sin(phi)
+    for j in range(3):
+        d[w, j] = cs * fwd[w, j] + sn * lat[w, j]
+        ex[w, j] = cs * lat[w, j] - sn * fwd[w, j]
+
+
 @njit(cache=True)
 def tick_rays(drive, prev, contact, probe_step, splay, base, fwd, lat, length, seg,
               half_segment, grid_x0, grid_y0, grid, grid_step, slack, head_x, head_y, reach,
@@ -181,11 +191,7 @@ def tick_rays(drive, prev, contact, probe_step, splay, base, fwd, lat, length, s
             c = min(drive, prev[w] + probe_step)
         protract[w] = p
         cand[w] = c
-        phi = splay - c
-        cs, sn = math.cos(phi), math.sin(phi)
-        for j in range(3):
-            d[w, j] = cs * fwd[w, j] + sn * lat[w, j]
-            ex[w, j] = cs * lat[w, j] - sn * fwd[w, j]
+        _shaft_frame(w, c, splay, fwd, lat, d, ex)
         for q in range(k):
             r = w * k + q
             lo, hi = length[w] * seg[q], length[w] * seg[q + 1]
@@ -270,11 +276,7 @@ def tick_contacts(hit_ray, hit_frac, hit_point, hit_normal, k, cand, prev, protr
                 th = _bisect_one(prev[w], cand[w], -length[w], fn, ln, h_b, splay,
                                  contact_depth, n_iter)
                 theta[w] = th
-                phi = splay - th
-                cs, sn = math.cos(phi), math.sin(phi)
-                for j in range(3):
-                    d[w, j] = cs * fwd[w, j] + sn * lat[w, j]
-                    ex[w, j] = cs * lat[w, j] - sn * fwd[w, j]
+                _shaft_frame(w, th, splay, fwd, lat, d, ex)
                 cosn = -(d[w, 0] * n0 + d[w, 1] * n1 + d[w, 2] * n2)
                 s[w] = h_b / cosn if cosn > 1e-9 else np.inf
                 dep = length[w] * cosn - h_b

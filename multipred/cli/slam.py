@@ -59,7 +59,7 @@ def _online(args, sets, run, settings):
 
     from multipred._progress import progress
     from multipred.experiments import slam as S
-    from multipred.runtime import load
+    from multipred.runtime import Localiser, read_spec
     from multipred.slam import RatSLAM
 
     mods = S.CONDITIONS[args.condition]
@@ -68,18 +68,17 @@ def _online(args, sets, run, settings):
     def sample(ds, i):
         return {m: (ds.visual[i] if m == "visual" else ds.tactile[i]) for m in mods}
 
-    from multipred.runtime import read_spec
-
-    amortised = read_spec(args.model).get("amortiser") is not None
+    spec = read_spec(args.model)  # read once; both localisers are built from it
+    amortised = spec.get("amortiser") is not None
     thr = args.threshold
     if thr is None:
         # the same inference settings as the run (warm start on), over evenly spaced samples
-        loc = load(args.model, amortised=amortised, max_iter=args.max_iter)
+        loc = Localiser(spec, amortised=amortised, max_iter=args.max_iter)
         idx = S._subsample(len(train), 400)
         Zt = np.stack([loc.step(sample(train, i), raw=True).z for i in idx])
         thr = S.calibrate_threshold(S.correlation_matrix(Zt), train.poses[idx])
     slam = RatSLAM(view_threshold=thr, **settings)
-    loc = load(args.model, max_iter=args.max_iter, amortised=amortised, slam=slam)
+    loc = Localiser(spec, max_iter=args.max_iter, amortised=amortised, slam=slam)
     lat = []
     for i in progress(range(len(run)), enable=not args.no_progress, desc="slam", unit="whisk"):
         r = loc.step(sample(run, i), raw=True, odometry=run.odometry[i])
