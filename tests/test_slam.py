@@ -375,3 +375,279 @@ def test_a_bad_relative_heading_is_refused_by_name():
     with pytest.raises(ValueError, match=r"relative_heading \(step 2\).*NaN"):
         s.step(np.arange(4.0), [0.2, 0.0, 0.0], [0.0, np.nan])
     assert s.n_steps == 2
+
+
+# ---------------------------------------------------------------- numbers of every part
+def _roll_convolve(P, k, axes_wrap=(True, True, True)):
+    """Separable convolution by shifted copies (np.roll; zeros where an axis does not wrap)."""
+    h = k.shape[0] // 2
+    out = P
+    for axis in range(3):
+        acc = np.zeros_like(out)
+        n = out.shape[axis]
+        for j in range(k.shape[0]):             # acc[i] += k[j] out[i + j - h]
+            shifted = np.roll(out, h - j, axis=axis)
+            if not axes_wrap[axis]:
+                idx = np.arange(n) + j - h
+                shape = [1, 1, 1]
+                shape[axis] = n
+                shifted = shifted * ((idx >= 0) & (idx < n)).reshape(shape)
+            acc += k[j] * shifted
+        out = acc
+    return out
+
+
+def test_convolution_without_wrap_reads_zeros_beyond_the_ends():
+    rng = np.random.default_rng(11)
+    P = rng.random((6, 7, 8))
+    k = N.gaussian_kernel(5, 1.5)
+    for wrap_axes in [(False, True, True), (True, False, True), (True, True, False),
+                      (False, False, False)]:
+        np.testing.assert_allclose(N.wrap_convolve(P, k, wrap_axes),
+                                   _roll_convolve(P, k, wrap_axes), rtol=1e-12, atol=1e-15)
+
+
+def test_the_attractor_on_arcs_of_every_length_equals_the_full_computation():
+    """Activity confined to an arc of 1 .. n cells on one axis, anywhere on the ring (the
+    cropped computation's window, its wrap and the full-axis fallback), against the whole
+    grid convolved by shifted copies."""
+    rng = np.random.default_rng(12)
+    shape = (21, 17, 24)
+    ke, ki = N.gaussian_kernel(7, 1.0), N.gaussian_kernel(5, 2.0)
+    for axis in range(3):
+        n = shape[axis]
+        for length in range(1, n + 1):
+            P = np.zeros(shape)
+            start = int(rng.integers(n))
+            cells = (start + np.arange(length)) % n
+            # a packet in the other two axes, the arc along this one (its ends always active)
+            others = [a for a in range(3) if a != axis]
+            for c in cells:
+                for _ in range(3):
+                    pos = [0, 0, 0]
+                    pos[axis] = c
+                    for a in others:
+                        pos[a] = (5 + int(rng.integers(-1, 2))) % shape[a]
+                    P[tuple(pos)] += rng.random() + 0.1
+            P /= P.sum()
+            E = _roll_convolve(P, ke)
+            A = E - _roll_convolve(E, ki)
+            A = np.where(A >= 2e-5, A - 2e-5, 0.0)
+            np.testing.assert_allclose(N.attractor(P, ke, ki, 2e-5), A / A.sum(),
+                                       rtol=1e-11, atol=1e-16, err_msg=f"{axis} {length}")
+
+
+def test_the_attractor_leaves_activity_that_nothing_survives_unchanged():
+    ke, ki = N.gaussian_kernel(7, 1.0), N.gaussian_kernel(5, 2.0)
+    P = np.zeros(SMALL)
+    assert not N.attractor(P, ke, ki, 2e-5).any()          # no activity at all
+    P[3, 4, 5] = 1.0
+    out = N.attractor(P, ke, ki, 1.0)                      # inhibition above every cell
+    np.testing.assert_array_equal(out, P)
+    assert out is not P
+
+
+def test_pose_cell_distance_wraps_every_axis():
+    pc = PoseCells((21, 21, 36), backend="numpy")
+    a = np.array([[0.5, 20.5, 35.0], [3.0, 4.0, 0.0], [10.25, 0.0, 18.0]])
+    b = np.array([[20.5, 0.5, 1.0], [3.0, 4.0, 0.0], [0.0, 13.0, 0.0]])
+    # per axis the shorter way round: (1, 1, 2); (0, 0, 0); (10.25, 8, 18)
+    want = np.sqrt([1 + 1 + 4, 0.0, 10.25 ** 2 + 8 ** 2 + 18 ** 2])
+    np.testing.assert_allclose(pc.distance(a, b), want, rtol=1e-14)
+    np.testing.assert_allclose(pc.distance(b, a), want, rtol=1e-14)
+    assert pc.distance([1, 2, 3], [1, 2, 3]) == 0.0
+
+
+def test_numba_usable_follows_the_disable_switch(monkeypatch):
+    import importlib.util
+
+    monkeypatch.setenv("NUMBA_DISABLE_JIT", "1")
+    assert numba_usable() is False
+    installed = importlib.util.find_spec("numba") is not None
+    for off in ("0", ""):
+        monkeypatch.setenv("NUMBA_DISABLE_JIT", off)
+        assert numba_usable() is installed
+    monkeypatch.delenv("NUMBA_DISABLE_JIT")
+    assert numba_usable() is installed
+
+    def broken(name):
+        raise ValueError("numba.__spec__ is None")
+
+    monkeypatch.setattr(importlib.util, "find_spec", broken)
+    assert numba_usable() is False
+
+
+def _relax_oracle(poses, links, correction):
+    """One relaxation loop written link by link: every link's disagreement from the same
+    poses, each node's corrections summed and divided by its number of links."""
+    P = np.array(poses, dtype=np.float64)
+    delta = np.zeros_like(P)
+    deg = np.zeros(len(P))
+    errs = []
+    for f, t, d, heading, facing in links:
+        ang = P[f, 2] + heading
+        ex = P[t, 0] - (P[f, 0] + d * np.cos(ang))
+        ey = P[t, 1] - (P[f, 1] + d * np.sin(ang))
+        eth = float(wrap(P[f, 2] + facing - P[t, 2]))
+        errs.append(np.hypot(ex, ey))
+        delta[f] += [ex, ey, -eth]
+        delta[t] -= [ex, ey, -eth]
+        deg[f] += 1
+        deg[t] += 1
+    out = P + correction * delta / np.maximum(deg, 1.0)[:, None]
+    out[:, 2] = wrap(out[:, 2])
+    return out, float(np.mean(errs))
+
+
+def test_one_relaxation_loop_against_a_link_by_link_evaluation():
+    rng = np.random.default_rng(13)
+    m = ExperienceMap(correction=0.3, loops=4)
+    poses = rng.normal(0, 1, (5, 3))
+    poses[:, 2] = wrap(poses[:, 2])
+    for i, p in enumerate(poses):
+        m.add_node(p, i, np.zeros(3), i)
+    # node 1 has three links, nodes 0 and 3 one each, node 4 none (it must not move)
+    motions = {(0, 1): [1.0, 0.2, 0.3], (1, 2): [0.5, -0.4, -2.9], (2, 1): [9, 9, 9],
+               (1, 3): [-0.7, 0.1, 3.0], (2, 3): [0.2, 0.2, 0.2]}
+    added = [m.add_link(f, t, mo, 1) for (f, t), mo in motions.items()]
+    assert added == [True, True, False, True, True]        # 2 -> 1 repeats 1 -> 2
+    assert m.relax(loops=0) == 0.0
+    np.testing.assert_array_equal(m.poses, poses)
+    links = [(int(f), int(t), d, h, fa) for f, t, d, h, fa, _ in m.links]
+    want, resid = _relax_oracle(poses, links, 0.3)
+    assert m.relax(loops=1) == pytest.approx(resid, rel=1e-12)
+    np.testing.assert_allclose(m.poses, want, rtol=1e-12, atol=1e-14)
+    np.testing.assert_array_equal(m.poses[4], poses[4])
+    for _ in range(4):                                     # relax() runs `loops` loops
+        want, resid = _relax_oracle(want, links, 0.3)
+    assert m.relax() == pytest.approx(resid, rel=1e-12)
+    np.testing.assert_allclose(m.poses, want, rtol=1e-11, atol=1e-13)
+    assert ExperienceMap().relax() == 0.0                  # no links: nothing to relax
+    lone = ExperienceMap()
+    lone.add_node([1.0, 2.0, 0.5], 0, np.zeros(3), 0)
+    assert lone.relax() == 0.0 and np.array_equal(lone.poses, [[1.0, 2.0, 0.5]])
+
+
+def test_the_defaults_are_openratslams():
+    s = RatSLAM(backend="numpy")
+    assert s.settings() == {
+        "view_threshold": 0.1, "view_metric": "correlation", "shape": [21, 21, 36],
+        "cell_size": 0.25, "excitation_width": 7, "excitation_variance": 1.0,
+        "inhibition_width": 5, "inhibition_variance": 2.0, "global_inhibition": 0.00002,
+        "decode_radius": 3, "inject_energy": 0.15, "active_decay": 1.0, "decay_restore": 0.05,
+        "inject_skip_newest": 10, "experience_threshold": 2.0, "correction": 0.5,
+        "relax_loops": 20}
+    pc = PoseCells(backend="numpy")
+    assert (pc.shape, pc.cell_size, pc.excitation_width, pc.excitation_variance,
+            pc.inhibition_width, pc.inhibition_variance, pc.global_inhibition,
+            pc.decode_radius) == ((21, 21, 36), 0.25, 7, 1.0, 5, 2.0, 0.00002, 3)
+    m = ExperienceMap()
+    assert (m.correction, m.loops) == (0.5, 20)
+
+
+def test_each_setting_is_checked_under_its_own_name():
+    for bad in ({"inject_energy": -0.1}, {"active_decay": 0.0}, {"decay_restore": -1.0},
+                {"inject_skip_newest": -1}, {"experience_threshold": 0.0},
+                {"correction": 1.5}, {"relax_loops": -1}, {"decode_radius": -1},
+                {"global_inhibition": -1e-3}, {"excitation_variance": 0.0},
+                {"inhibition_variance": -2.0}, {"inhibition_width": 2}):
+        (name,) = bad
+        with pytest.raises(ValueError, match=name):
+            RatSLAM(**bad, backend="numpy")
+    # zero is allowed where it switches a mechanism off
+    s = RatSLAM(inject_energy=0.0, decay_restore=0.0, inject_skip_newest=0,
+                global_inhibition=0.0, relax_loops=0, backend="numpy")
+    assert (s.inject_energy, s.decay_restore, s.inject_skip_newest) == (0.0, 0.0, 0)
+    with pytest.raises(ValueError, match="odometry"):
+        RatSLAM(backend="numpy").step(np.arange(3.0), [[0.0, 0.0, 0.0]])
+
+
+def test_experiences_closures_and_links_follow_the_pose_cells_and_views():
+    """Scripted pose-cell peaks and one-hot views: which steps stay, make an experience or
+    close a loop, and what the links and the returned steps hold."""
+    p0 = np.array([10.0, 10.0, 18.0])
+    script = [  # (view, pose-cell peak)
+        (0, p0),                                   # 0: experience 0
+        (0, p0 + [2.0, 0.0, 0.0]),                 # 1: exactly the threshold away: stays
+        (1, p0 + [3.0, 0.0, 0.0]),                 # 2: new view: experience 1
+        (1, p0 + [3.0, 0.0, 1.0]),                 # 3: stays
+        (0, p0 + [0.0, 2.0, 0.0]),                 # 4: view 0, threshold from exp. 0: closure
+        (1, p0 + [10.0, 0.0, 0.0]),                # 5: view 1 far from exp. 1: experience 2
+        (2, p0 + [-6.0, -6.0, 0.0]),               # 6: experience 3
+        (1, p0 + [9.0, 0.5, 0.0]),                 # 7: view 1 nearest exp. 2: closure to 2
+        (0, p0 + [2.5, 0.0, 0.0]),                 # 8: view 0 beyond the threshold: exp. 4
+        (1, p0 + [3.0, 0.5, 0.0]),                 # 9: closure to exp. 1, a new link
+    ]
+    slam = RatSLAM(view_threshold=0.5, view_metric="euclidean", inject_energy=0.0,
+                   backend="numpy")
+    pc = slam.pose_cells
+    moves = []
+
+    def scripted_step(forward, left, rotation):
+        moves.append((forward, left, rotation))
+        pc.peak = np.array(script[len(moves) - 1][1], dtype=np.float64)
+        return pc.peak
+
+    pc.step = scripted_step
+    # a holonomic base: forward, sideways and turning at once
+    odo = [np.zeros(3)]
+    rng = np.random.default_rng(14)
+    for _ in range(len(script) - 1):
+        odo.append(compose(odo[-1], [rng.uniform(0.1, 0.3), rng.uniform(-0.2, 0.2),
+                                     rng.uniform(-0.5, 0.5)]))
+    steps = [slam.step(np.eye(3)[v], o) for (v, _), o in zip(script, odo)]
+    assert [s.experience for s in steps] == [0, 0, 1, 1, 0, 2, 3, 2, 4, 1]
+    assert [s.is_loop_closure for s in steps] == [0, 0, 0, 0, 1, 0, 0, 1, 0, 1]
+    assert [s.view_cell for s in steps] == [0, 0, 1, 1, 0, 1, 2, 1, 0, 1]
+    assert [s.new_view_cell for s in steps] == [1, 0, 1, 0, 0, 0, 1, 0, 0, 0]
+    for s, (_, peak) in zip(steps, script):
+        np.testing.assert_array_equal(s.pose_cell, peak)
+        assert s.injected == 0.0 and s.relative_heading == 0.0
+    np.testing.assert_array_equal(slam.experiences, [s.experience for s in steps])
+    np.testing.assert_array_equal(slam.loop_closures, [s.is_loop_closure for s in steps])
+    # the pose cells moved by each step's odometry in the robot's frame
+    np.testing.assert_allclose(moves[0], 0.0)
+    for i in range(1, len(odo)):
+        np.testing.assert_allclose(moves[i], between(odo[i - 1], odo[i]), atol=1e-12)
+    # nodes: where their pose cells were; links: from, to, steps between, closure (the
+    # closures 1 -> 0 and 3 -> 2 repeat links 0 -> 1 and 2 -> 3, so they add none)
+    np.testing.assert_array_equal(slam.map.pose_cells, [script[i][1] for i in (0, 2, 5, 6, 8)])
+    np.testing.assert_array_equal(slam.map.steps, [0, 2, 5, 6, 8])
+    L = slam.map.links
+    np.testing.assert_array_equal(L[:, [0, 1, 5]], [[0, 1, 2], [0, 2, 1], [2, 3, 1],
+                                                    [2, 4, 1], [4, 1, 1]])
+    np.testing.assert_array_equal(slam.map.link_closures, [0, 0, 0, 0, 1])
+    assert slam.map.n_closures == 1
+
+
+def test_the_injected_energy_follows_each_view_cells_decay():
+    """OpenRatSLAM's injection, step by step against a float64 statement of the rule: a
+    re-activated cell's decay grows by ``active_decay``, it injects ``inject_energy (30 -
+    exp(1.2 decay)) / 30`` (none when that is <= 0 or the cell is one of the newest), and
+    every decay relaxes by ``decay_restore`` towards ``active_decay``."""
+    ie, act, rest, skip = 0.21, 1.3, 0.11, 1
+    slam = RatSLAM(view_threshold=0.5, view_metric="euclidean", inject_energy=ie,
+                   active_decay=act, decay_restore=rest, inject_skip_newest=skip,
+                   shape=SMALL, cell_size=0.1, backend="numpy")
+    views = [0, 1, 2, 3, 0, 0, 0, 0, 1, 2, 3, 3, 1, 1]
+    decay, n_cells, seen = [], 0, []
+    inject = slam.pose_cells.inject
+    slam.pose_cells.inject = lambda at, e: (seen.append(e), inject(at, e))
+    odo = np.zeros(3)
+    for t, v in enumerate(views):
+        before = len(seen)
+        r = slam.step(np.eye(4)[v], odo)
+        want = 0.0
+        if v < n_cells:                                     # re-activated
+            decay[v] += act
+            if v < n_cells - skip:
+                want = max(ie * (30.0 - np.exp(1.2 * decay[v])) / 30.0, 0.0)
+        else:
+            decay.append(act)
+            n_cells += 1
+        decay = [max(d - rest, act) for d in decay]
+        assert r.injected == pytest.approx(want, rel=1e-13, abs=0.0), t
+        assert len(seen) - before == (want > 0)
+        if want > 0:
+            assert seen[-1] == r.injected
+    assert any(e > 0 for e in seen) and n_cells == 4

@@ -126,7 +126,8 @@ class RatSLAM:
                                                      minimum=0)
         self.experience_threshold = check_positive_float(experience_threshold,
                                                          "experience_threshold")
-        self.map = ExperienceMap(correction=correction, loops=relax_loops)
+        self.map = ExperienceMap(correction=correction,
+                                 loops=check_positive_int(relax_loops, "relax_loops", minimum=0))
         self.reset()
 
     @property
