@@ -651,3 +651,119 @@ def test_the_injected_energy_follows_each_view_cells_decay():
         if want > 0:
             assert seen[-1] == r.injected
     assert any(e > 0 for e in seen) and n_cells == 4
+
+
+def test_pose_cell_settings_are_checked_by_name_and_bounds_are_inclusive(monkeypatch):
+    for bad in ({"cell_size": 0.0}, {"excitation_width": 0}, {"excitation_width": 4},
+                {"inhibition_width": 6}, {"excitation_variance": -1.0},
+                {"inhibition_variance": 0.0}, {"global_inhibition": -1.0},
+                {"decode_radius": -1}, {"decode_radius": 1.5}):
+        (name,) = bad
+        with pytest.raises(ValueError, match=name):
+            PoseCells(**bad, backend="numpy")
+    with pytest.raises(ValueError, match="shape"):
+        PoseCells((21, 2, 36), backend="numpy")
+    # the smallest grid, a window as wide as the smallest axis, no window, no inhibition
+    assert PoseCells((3, 3, 3), decode_radius=1, backend="numpy").shape == (3, 3, 3)
+    assert PoseCells((7, 9, 7), decode_radius=3, backend="numpy").decode_radius == 3
+    with pytest.raises(ValueError, match="decode_radius"):
+        PoseCells((7, 9, 7), decode_radius=4, backend="numpy")
+    assert PoseCells(decode_radius=0, global_inhibition=0.0, backend="numpy").decode_radius == 0
+    for bad in ({"correction": 0.0}, {"correction": 1.01}, {"loops": -1}, {"loops": 2.0}):
+        (name,) = bad
+        with pytest.raises(ValueError, match=name):
+            ExperienceMap(**bad)
+    assert ExperienceMap(correction=1.0, loops=0).correction == 1.0
+    # the backend: what was asked for, and the module that runs it
+    assert PoseCells().backend == ("numba" if numba_usable() else "numpy")
+    pc = PoseCells(backend="numpy")
+    assert pc.backend == "numpy" and pc._ops is N
+    if numba_usable():
+        from multipred.slam import _kernels
+
+        pc = PoseCells(backend="numba")
+        assert pc.backend == "numba" and pc._ops is _kernels
+        assert pc.set_backend("numpy")._ops is N and pc.backend == "numpy"
+    monkeypatch.setenv("NUMBA_DISABLE_JIT", "1")
+    assert PoseCells(backend="auto").backend == "numpy"
+    assert PoseCells(backend="numpy").backend == "numpy"
+    with pytest.raises(ValueError, match="backend='numba' needs Numba"):
+        PoseCells(backend="numba")
+
+
+def test_reset_puts_one_unit_of_activity_in_one_cell():
+    pc = PoseCells(SMALL, backend="numpy")
+    pc.reset((3.4, 20.0, -1.0))                 # rounds to (3, 20, -1): wraps to (3, 5, 35)
+    assert pc.activity.sum() == 1.0 and pc.activity[3, 5, 35] == 1.0
+    assert pc.peak.dtype == np.float64
+    np.testing.assert_array_equal(pc.peak, [3.0, 5.0, 35.0])
+    pc.reset()
+    assert pc.activity[7, 7, 18] == 1.0 and np.count_nonzero(pc.activity) == 1
+
+
+def test_gaussian_kernel_and_decoding_against_direct_evaluations():
+    k = N.gaussian_kernel(7, 2.5)
+    o = np.arange(-3, 4)
+    np.testing.assert_allclose(k, np.exp(-o ** 2 / 5.0) / np.exp(-o ** 2 / 5.0).sum(),
+                               rtol=1e-14)
+    rng = np.random.default_rng(15)
+    shape = (11, 13, 16)
+    P = np.zeros(shape)
+    peak = (10, 0, 8)                             # the window wraps on the first two axes
+    P[peak] = 1.0
+    for _ in range(60):                           # a lopsided cloud of activity near the peak
+        off = rng.integers(-2, 3, 3) + [1, 0, -1]
+        P[tuple((np.array(peak) + off) % shape)] += rng.random() * 0.3
+    P[2, 6, 0] = 0.5                              # outside the window: must not count
+    r = 2
+    want = []
+    for d in range(3):
+        cells = [(peak[d] + i) % shape[d] for i in range(-r, r + 1)]
+        others = [[(peak[a] + i) % shape[a] for i in range(-r, r + 1)] for a in range(3)]
+        w = []
+        for c in cells:
+            sl = [others[0], others[1], others[2]]
+            sl[d] = [c]
+            w.append(P[np.ix_(*sl)].sum())
+        ang = 2 * np.pi * np.array(cells) / shape[d]
+        mean = np.arctan2(np.dot(w, np.sin(ang)), np.dot(w, np.cos(ang)))
+        want.append((mean * shape[d] / (2 * np.pi)) % shape[d])
+    np.testing.assert_allclose(N.decode(P, r), want, rtol=1e-12)
+
+
+def test_links_store_distance_heading_and_facing_and_count_closures():
+    m = ExperienceMap()
+    for i in range(4):
+        m.add_node([float(i), 0.0, 0.0], i, np.zeros(3), i)
+    assert m.add_link(0, 1, [0.3, 0.4, 1.2], 3) is True           # short: 0.5 m
+    assert m.add_link(1, 2, [0.0, 0.0, -0.7], 2) is True          # a turn on the spot
+    assert m.add_link(2, 3, [-2.0, -2.0, 0.1], 1, closure=True) is True
+    assert m.add_link(3, 0, [1.0, 0.0, 0.0], 1, closure=True) is True
+    assert m.add_link(1, 0, [1.0, 0.0, 0.0], 1, closure=True) is False   # 0 -> 1 exists
+    np.testing.assert_allclose(m.links, [
+        [0, 1, 0.5, np.arctan2(0.4, 0.3), 1.2, 3],
+        [1, 2, 0.0, 0.0, -0.7, 2],
+        [2, 3, np.sqrt(8.0), np.arctan2(-2.0, -2.0), 0.1, 1],
+        [3, 0, 1.0, 0.0, 0.0, 1]], rtol=1e-14)
+    np.testing.assert_array_equal(m.link_closures, [False, False, True, True])
+    assert m.n_closures == 2 and ExperienceMap().n_closures == 0
+    assert m.view_cells.dtype.kind == "i" and m.steps.dtype.kind == "i"
+
+
+def test_motions_compose_and_relate_row_by_row():
+    rng = np.random.default_rng(16)
+    a = rng.uniform(-3, 3, (5, 3))
+    b = rng.uniform(-3, 3, (5, 3))
+    ab = between(a, b)
+    assert ab.shape == (5, 3) and compose(a, b).shape == (5, 3)
+    for i in range(5):
+        np.testing.assert_allclose(ab[i], between(a[i], b[i]), rtol=1e-13)
+        np.testing.assert_allclose(compose(a[i], ab[i]), np.r_[b[i, :2], wrap(b[i, 2])],
+                                   atol=1e-12)
+        c, s = np.cos(a[i, 2]), np.sin(a[i, 2])
+        np.testing.assert_allclose(compose(a[i], b[i]),
+                                   [a[i, 0] + c * b[i, 0] - s * b[i, 1],
+                                    a[i, 1] + s * b[i, 0] + c * b[i, 1],
+                                    wrap(a[i, 2] + b[i, 2])], rtol=1e-13)
+    np.testing.assert_allclose(wrap([np.pi, -np.pi, 3 * np.pi + 0.5, -0.25]),
+                               [-np.pi, -np.pi, -np.pi + 0.5, -0.25], atol=1e-12)
