@@ -552,7 +552,7 @@ def test_each_setting_is_checked_under_its_own_name():
                 {"global_inhibition": -1e-3}, {"excitation_variance": 0.0},
                 {"inhibition_variance": -2.0}, {"inhibition_width": 2}):
         (name,) = bad
-        with pytest.raises(ValueError, match=name):
+        with pytest.raises(ValueError, match=rf"^{name} must"):
             RatSLAM(**bad, backend="numpy")
     # zero is allowed where it switches a mechanism off
     s = RatSLAM(inject_energy=0.0, decay_restore=0.0, inject_skip_newest=0,
@@ -659,7 +659,7 @@ def test_pose_cell_settings_are_checked_by_name_and_bounds_are_inclusive(monkeyp
                 {"inhibition_variance": 0.0}, {"global_inhibition": -1.0},
                 {"decode_radius": -1}, {"decode_radius": 1.5}):
         (name,) = bad
-        with pytest.raises(ValueError, match=name):
+        with pytest.raises(ValueError, match=rf"^{name} must"):
             PoseCells(**bad, backend="numpy")
     with pytest.raises(ValueError, match="shape"):
         PoseCells((21, 2, 36), backend="numpy")
@@ -671,7 +671,7 @@ def test_pose_cell_settings_are_checked_by_name_and_bounds_are_inclusive(monkeyp
     assert PoseCells(decode_radius=0, global_inhibition=0.0, backend="numpy").decode_radius == 0
     for bad in ({"correction": 0.0}, {"correction": 1.01}, {"loops": -1}, {"loops": 2.0}):
         (name,) = bad
-        with pytest.raises(ValueError, match=name):
+        with pytest.raises(ValueError, match=rf"^{name} must"):
             ExperienceMap(**bad)
     assert ExperienceMap(correction=1.0, loops=0).correction == 1.0
     # the backend: what was asked for, and the module that runs it

@@ -156,7 +156,7 @@ class RatSLAM:
         self.views.reset()
         self.pose_cells.reset()
         self.map.reset()
-        self._decay = np.empty(0)
+        self._decay = np.zeros(0)
         self._odo = None           # the last odometry pose
         self._entry = None         # odometry pose when the current experience was entered
         self._offset = np.zeros(3)  # the robot's pose in the current experience's frame then
@@ -251,7 +251,7 @@ class RatSLAM:
                         new_view_cell=not ev.is_relocalisation, pose_cell=peak,
                         injected=float(energy), relative_heading=rel)
 
-    def _experience(self, t, odo, vc, peak, rel=0.0) -> bool:
+    def _experience(self, t, odo, vc, peak, rel) -> bool:
         """New experience, closure to an existing one, or stay; returns the closure flag."""
         m = self.map
         if self._current < 0:          # the first step: the map frame is the odometry's
