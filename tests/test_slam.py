@@ -437,6 +437,27 @@ def test_the_attractor_on_arcs_of_every_length_equals_the_full_computation():
                                        rtol=1e-11, atol=1e-16, err_msg=f"{axis} {length}")
 
 
+def test_the_attractor_on_sparse_arcs_equals_the_full_computation():
+    """Active cells with gaps wider than the kernels' reach on one axis: the cropped window must
+    start at the cell after the widest gap, wherever that gap lies on the ring."""
+    shape = (21, 17, 24)
+    ke, ki = N.gaussian_kernel(7, 1.0), N.gaussian_kernel(5, 2.0)
+    for axis in range(3):
+        n = shape[axis]
+        for cells in ([0, 4, 5, 6], [3, 4, 9], [n - 2, 2, 3, 4], [1, 7]):
+            P = np.zeros(shape)
+            for i, c in enumerate(cells):
+                pos = [6, 6, 6]
+                pos[axis] = c % n
+                P[tuple(pos)] = 1.0 + i
+            P /= P.sum()
+            E = _roll_convolve(P, ke)
+            A = E - _roll_convolve(E, ki)
+            A = np.where(A >= 2e-5, A - 2e-5, 0.0)
+            np.testing.assert_allclose(N.attractor(P, ke, ki, 2e-5), A / A.sum(),
+                                       rtol=1e-11, atol=1e-16, err_msg=f"{axis} {cells}")
+
+
 def test_the_attractor_leaves_activity_that_nothing_survives_unchanged():
     ke, ki = N.gaussian_kernel(7, 1.0), N.gaussian_kernel(5, 2.0)
     P = np.zeros(SMALL)
@@ -513,6 +534,8 @@ def test_one_relaxation_loop_against_a_link_by_link_evaluation():
     assert added == [True, True, False, True, True]        # 2 -> 1 repeats 1 -> 2
     assert m.relax(loops=0) == 0.0
     np.testing.assert_array_equal(m.poses, poses)
+    with pytest.raises(ValueError, match="^loops must"):
+        m.relax(loops=-1)
     links = [(int(f), int(t), d, h, fa) for f, t, d, h, fa, _ in m.links]
     want, resid = _relax_oracle(poses, links, 0.3)
     assert m.relax(loops=1) == pytest.approx(resid, rel=1e-12)

@@ -130,7 +130,7 @@ class ExperienceMap:
     def relax(self, loops=None) -> float:
         """Run ``loops`` relaxation loops (default :attr:`loops`); returns the last mean
         position disagreement (m) over the links, before its correction."""
-        loops = self.loops if loops is None else loops
+        loops = self.loops if loops is None else check_positive_int(loops, "loops", minimum=0)
         if not self._links or loops == 0:
             return 0.0
         f, t, d, heading, facing, deg = self._link_arrays()
