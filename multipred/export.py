@@ -74,9 +74,8 @@ def export_model(net, path, *, preprocessor=None, dtype="float16", source=None,
         arrays.update({k: _cast(v, dt, f"amortiser array {k}") for k, v in a_arrays.items()})
     pre = None
     if preprocessor is not None:
-        state = preprocessor.to_dict()  # fitted states by modality (checks it is fitted)
-        if not state["fitted"]:
-            preprocessor._check_fitted()
+        preprocessor._check_fitted()
+        state = preprocessor.to_dict()  # the fitted states by modality
         lacking = [m for m in names if m not in state["modalities"]]
         if lacking:
             raise ValueError(f"preprocessor holds no preprocessing of {', '.join(lacking)}, "
@@ -103,7 +102,7 @@ def _cast(a, dt, name):
     a = np.asarray(a)
     if dt == np.float16:
         big = np.abs(a).max() if a.size else 0.0
-        if big >= np.finfo(np.float16).max:
+        if big > np.finfo(np.float16).max:  # float16's largest number, 65504, is exported
             raise ValueError(f"{name} holds values up to {big:g}, beyond float16's range; "
                              "export with dtype='float32'")
     return a.astype(dt)

@@ -26,8 +26,6 @@ loop from an exported file with NumPy alone.
 
 from __future__ import annotations
 
-import numpy as np
-
 from multipred.pcn._ops import numba_threads
 from multipred.pcn.engine import Engine, criteria
 from multipred.pcn.model import MultiPredNet
@@ -74,10 +72,7 @@ class OnlineLocaliser(LocaliserBase):
         pre = None
         if preprocessor is not None:
             preprocessor._check_fitted()
-            pre = {"tactile_min": preprocessor.tactile_min_,
-                   "tactile_max": preprocessor.tactile_max_,
-                   "image_shape": preprocessor.image_shape_,
-                   "modalities": dict(preprocessor.states_)}  # every sense's, by kind
+            pre = {"modalities": dict(preprocessor.states_)}  # every sense's, by kind
         spec = {"modalities": net.modalities, "latent": net.latent,
                 "input_dims": dict(net.input_dims_), "cause_init": net.cause_init,
                 "cause_lr": dict(net._cause_lr), "slope": net._slope, "criteria": self._crit,
@@ -112,8 +107,6 @@ def replay(localiser, samples, poses=None, progress=False, desc="localise", odom
     from multipred._progress import progress as bar
 
     n = next(iter(samples.values())).shape[0]
-    poses = None if poses is None else np.asarray(poses, np.float64)
-    odometry = None if odometry is None else np.asarray(odometry, np.float64)
     out = []
     for i in bar(range(n), enable=progress, desc=desc, unit="sample"):
         out.append(localiser.step({m: a[i] for m, a in samples.items()},

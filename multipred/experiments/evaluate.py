@@ -129,9 +129,13 @@ VIEWCELL_FIELDS = ("cell", "is_relocalisation", "matched_cell", "matched_pose", 
                    "poses", "cell_poses", "cell_samples")
 
 
-def _sim_place_recognition(entry, tests, poses, profile, arrays, all_distances=None,
-                           full="both") -> dict:
-    """View-cell memory over the test sets in sequence and the ROC between sets 2 and 3."""
+def _sim_place_recognition(entry, tests, poses, profile, arrays, all_distances, full) -> dict:
+    """View-cell memory over the test sets in sequence and the ROC between sets 2 and 3.
+
+    ``full`` names the condition with every modality present; ``all_distances`` holds the
+    distances between every pair of test samples under it when the model gives no
+    representation (:func:`evaluate_model` computes them for the pooled RSA), else None.
+    """
     from multipred.analysis import ViewCellMemory, place_recognition_roc, pose_distance
     from multipred.experiments.models import _Entry, correlation_distances
 
@@ -158,18 +162,14 @@ def _sim_place_recognition(entry, tests, poses, profile, arrays, all_distances=N
             for f in ROC_FIELDS:
                 arrays[f"roc/{f}"] = np.asarray(getattr(roc, f))
             arrays["roc/distances"] = np.asarray(d23, np.float32)
-            arrays["roc/pose_distances"] = np.asarray(
-                pose_distance(poses["test2"], poses["test3"]), np.float32)
+            arrays["roc/pose_distances"] = pose_distance(poses["test2"], poses["test3"])
     pose = np.concatenate([poses[s] for s in names])
     starts = np.cumsum([0] + [len(poses[s]) for s in names])[:-1]
     z_all = [arrays.get(f"z/{s}/{full}") for s in names]
     if all(z is not None for z in z_all):
         x, metric = np.concatenate(z_all), "correlation"
-    elif all_distances is not None:  # distances only, already computed for the RSA
-        x, metric = all_distances, "precomputed"
     else:  # a model that only gives distances: the memory reads the within-sequence matrix
-        everything = {m: np.concatenate([tests[s][m] for s in names]) for m in tests[names[0]]}
-        x, metric = entry.distances(everything, everything, tags=("all", "all")), "precomputed"
+        x, metric = all_distances, "precomputed"
     threshold, source = profile.viewcell_threshold, "profile"
     if threshold is None and out.get("roc_2_3"):
         threshold, source = out["roc_2_3"]["best_threshold"], "roc"
