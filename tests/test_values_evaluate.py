@@ -311,3 +311,80 @@ def test_a_non_finite_roc_summary_value_is_written_as_null():
     for k, v in summary.items():
         assert (m["roc_2_3"][k] is None) if k in undefined else m["roc_2_3"][k] == pytest.approx(v)
     json.dumps(m["roc_2_3"], allow_nan=False)  # strict JSON: no NaN literal
+
+
+def test_only_the_modalities_asked_for_are_evaluated():
+    tests, poses = _sets()
+    m, arrays = evaluate_model(Toy(PROFILE, 0, (1, 1, 1)), tests, poses, PROFILE, "sim",
+                               modalities=["tactile"])
+    assert list(m["rsa"]) == ["tactile"] and list(m["reconstruction"]) == ["tactile"]
+    assert list(m["reconstruction"]["tactile"]) == ["tactile"]
+    assert not any("visual" in k or "both" in k for k in arrays)
+    errs = []
+    for s in tests:
+        t = np.asarray(tests[s]["tactile"], np.float64)
+        z = np.tanh(t @ A["tactile"] + 0.3)  # the toy's representation of touch alone
+        np.testing.assert_allclose(arrays[f"z/{s}/tactile"], z, rtol=1e-6, atol=1e-6)
+        res = rsa(representation_rdm(z.astype(np.float32)), pose_rdm(poses[s]), alpha=ALPHA,
+                  n_boot=0)
+        assert m["rsa"]["tactile"]["sets"][s]["mean_rho"] == pytest.approx(res.mean_rho,
+                                                                            abs=1e-9)
+        errs.append(np.mean((t - (0.5 * z @ B["tactile"] + 0.01)) ** 2, axis=1))
+    assert m["reconstruction"]["tactile"]["tactile"]["mean_mse"] == pytest.approx(
+        np.concatenate(errs).mean(), rel=1e-5)
+    assert m["viewcells"]["n_cells"] == ViewCellMemory(
+        threshold=m["viewcells"]["threshold"], metric="correlation", pose_threshold=0.25).run(
+        np.concatenate([arrays[f"z/{s}/tactile"] for s in tests]),
+        np.concatenate([poses[s] for s in tests])).n_cells
+
+
+class Sampled(Toy):
+    """A stochastic model: every inference draws a new representation (like a sampling VAE)."""
+
+    def __init__(self, *args):
+        super().__init__(*args)
+        self.rng = np.random.default_rng(5)
+
+    def represent(self, inputs, tag=""):
+        z = _toy_z(inputs)
+        return z + self.rng.normal(0, 0.2, z.shape)
+
+    def reconstruct(self, inputs, z=None):
+        return super().reconstruct(inputs, self.represent(inputs) if z is None else z)
+
+
+def test_the_reconstruction_decodes_the_representation_that_was_scored():
+    tests, poses = _sets()
+    _m, arrays = evaluate_model(Sampled(PROFILE, 0, (1, 1, 1)), tests, poses, PROFILE, "sim")
+    for cond in CONDITIONS:
+        for s in tests:
+            z = arrays[f"z/{s}/{cond}"].astype(np.float64)
+            n_present = len(condition_inputs(tests[s], cond))
+            for m in DIMS:
+                rec = 0.5 * z @ B[m] + 0.01 * n_present
+                want = np.mean((np.asarray(tests[s][m], np.float64) - rec) ** 2, axis=1)
+                np.testing.assert_allclose(arrays[f"mse/{s}/{cond}/{m}"], want, rtol=1e-4)
+
+
+class NarrowTouch(Toy):
+    """A model whose reconstruction of touch lacks a column."""
+
+    def reconstruct(self, inputs, z=None):
+        rec = super().reconstruct(inputs, z)
+        return {**rec, "tactile": rec["tactile"][:, :-1]}
+
+
+def test_a_reconstruction_of_the_wrong_shape_is_refused_by_its_modality():
+    tests, poses = _sets()
+    with pytest.raises(ValueError, match=r"^tactile and its reconstruction must have the same"):
+        evaluate_model(NarrowTouch(PROFILE, 0, (1, 1, 1)), tests, poses, PROFILE, "physical")
+
+
+def test_roc_counts_are_written_as_integers(evaluated):
+    _entry, _tests, _poses, metrics, _arrays = evaluated
+    roc = metrics["roc_2_3"]
+    counts = {k: roc[k] for k in ("tp", "fn", "fp", "tn", "n_queries")}
+    assert all(type(v) is int for v in counts.values()), counts
+    assert [[roc["tp"], roc["fn"]], [roc["fp"], roc["tn"]]] == roc["confusion"]
+    assert roc["n_queries"] == 14
+    assert f'"tp": {roc["tp"]},' in json.dumps(roc)  # "3", not "3.0"
