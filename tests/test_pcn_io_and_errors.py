@@ -172,3 +172,118 @@ def test_divergence_names_the_rate_and_restores_the_model(data):
     net._weight_lr["visual"] = 0.002  # the restored model trains on normally
     net.fit(data, epochs=1, batch_size=5, progress=False)
     assert len(net.history_) == 2
+
+
+# ---------------------------------------------------------------------- export for the runtime
+def _exported(path):
+    from multipred._io import load_npz
+    from multipred.runtime import FORMAT, FORMAT_VERSION
+
+    return load_npz(path, expected_format=FORMAT, max_version=FORMAT_VERSION)
+
+
+def _preprocessor(modalities=("visual", "tactile"), eye="right"):
+    """A fitted preprocessing written by hand: a 2 x 4 camera and 72 tactile ranges."""
+    from multipred.data import Preprocessor
+
+    states = {"visual": {"kind": "image", "shape": [2, 4, 3]},
+              "tactile": {"kind": "bounded", "min": [0.5 * i for i in range(72)],
+                          "max": [0.5 * i + 2.0 for i in range(72)]}}
+    return Preprocessor.from_dict({"format": "multipred.Preprocessor", "format_version": 2,
+                                   "eye": eye, "fitted": True,
+                                   "modalities": {m: states[m] for m in modalities}})
+
+
+def test_export_of_some_modalities_keeps_the_models_order_and_their_weights(tmp_path, net):
+    from multipred.export import export_model
+
+    for asked in (["tactile"], ["tactile", "visual"]):
+        header, arrays = _exported(export_model(net, tmp_path / "m.npz", dtype="float32",
+                                                modalities=asked))
+        names = [m for m in MODS if m in asked]  # in the model's order
+        assert header["modality_order"] == names and sorted(header["modalities"]) == sorted(names)
+        assert sorted(arrays) == sorted([f"W_{i}_{l}" for i, m in enumerate(names)
+                                         for l in range(len(MODS[m]))]
+                                        + [f"Wz_{i}" for i in range(len(names))])
+        for i, m in enumerate(names):
+            np.testing.assert_array_equal(arrays[f"Wz_{i}"], net.latent_weights[m])
+            for l, W in enumerate(net.weights[m]):
+                np.testing.assert_array_equal(arrays[f"W_{i}_{l}"], W)
+
+
+def test_export_refuses_a_modality_the_model_lacks_by_the_argument_name(tmp_path, net):
+    from multipred.export import export_model
+
+    with pytest.raises(ValueError, match=r"^modalities: the model has no range \(it has "
+                                         r"visual, tactile\)$"):
+        export_model(net, tmp_path / "m.npz", modalities=["tactile", "range"])
+    assert not (tmp_path / "m.npz").exists()
+
+
+def test_float16_export_refuses_by_name_what_float16_cannot_hold(tmp_path, data, net):
+    from multipred.export import _cast, export_model
+
+    biggest = np.float32(np.finfo(np.float16).max)  # 65504: float16 holds it exactly
+    net.weights["tactile"][1][0, 0] = biggest
+    _, arrays = _exported(export_model(net, tmp_path / "ok.npz"))
+    assert arrays["W_1_1"].dtype == np.float16 and arrays["W_1_1"][0, 0] == 65504.0
+    net.weights["tactile"][1][0, 0] = np.nextafter(biggest, np.float32(np.inf))
+    with pytest.raises(ValueError, match=r"^weights\['tactile'\]\[1\] holds values up to 65504"):
+        export_model(net, tmp_path / "m.npz")
+    net.weights["tactile"][1][0, 0] = 0.0
+    net.latent_weights["visual"][2, 1] = -7e4
+    with pytest.raises(ValueError, match=r"^latent_weights\['visual'\] holds values up to 70000"):
+        export_model(net, tmp_path / "m.npz")
+    assert export_model(net, tmp_path / "f32.npz", dtype="float32").exists()
+    net.latent_weights["visual"][2, 1] = 0.0
+    net.fit_amortiser(data, n_components=3, max_iter=5)
+    net.amortiser_.means["visual"][0] = 1e5
+    with pytest.raises(ValueError, match=r"^amortiser array A_mu_0 holds values up to 100000"):
+        export_model(net, tmp_path / "m.npz")
+    empty = _cast(np.zeros((3, 0), np.float32), np.dtype(np.float16), "an empty basis")
+    assert empty.shape == (3, 0) and empty.dtype == np.float16
+
+
+def test_export_refuses_an_unfitted_or_incomplete_preprocessor(tmp_path, net):
+    from multipred.data import Preprocessor
+    from multipred.export import export_model
+
+    with pytest.raises(ValueError, match="not fitted yet"):
+        export_model(net, tmp_path / "m.npz", preprocessor=Preprocessor())
+    with pytest.raises(ValueError, match=r"^preprocessor holds no preprocessing of tactile, "
+                                         r"which the model takes \(it has visual\)$"):
+        export_model(net, tmp_path / "m.npz", preprocessor=_preprocessor(("visual",)))
+    assert not (tmp_path / "m.npz").exists()
+
+
+def test_export_header_records_the_preprocessing_the_source_and_the_models_dtype(tmp_path):
+    from multipred.export import export_model
+
+    net = MultiPredNet(MODS, latent=4, seed=3, dtype="float64").initialize(
+        {"visual": 24, "tactile": 72})
+    src = tmp_path / "trained"
+    header, _ = _exported(export_model(net, tmp_path / "m.npz", preprocessor=_preprocessor(),
+                                       source=src))
+    lo, hi = [0.5 * i for i in range(72)], [0.5 * i + 2.0 for i in range(72)]
+    assert header["preprocessing"] == {
+        "tactile_min": lo, "tactile_max": hi, "image_shape": [2, 4, 3], "eye": "right",
+        "modalities": {"visual": {"kind": "image", "shape": [2, 4, 3]},
+                       "tactile": {"kind": "bounded", "min": lo, "max": hi}}}
+    assert header["source"] == str(src) and header["model_dtype"] == "float64"
+    header, _ = _exported(export_model(net, tmp_path / "n.npz", modalities=["visual"],
+                                       preprocessor=_preprocessor(eye="left")))
+    assert header["source"] is None and header["preprocessing"]["eye"] == "left"
+    assert header["preprocessing"]["modalities"] == {"visual": {"kind": "image",
+                                                                "shape": [2, 4, 3]}}
+
+
+def test_load_for_export_refuses_a_trained_folder_of_another_model(tmp_path, net):
+    from multipred.export import load_for_export
+
+    folder = tmp_path / "trained"
+    folder.mkdir()
+    net.save(folder / "model.npz")
+    (folder / "preprocessor.json").write_text(json.dumps(_preprocessor().to_dict()))
+    (folder / "entry.json").write_text(json.dumps({"model": "jmvae"}))
+    with pytest.raises(FileFormatError, match="holds a 'jmvae' model, not 'multipred'"):
+        load_for_export(folder)
