@@ -176,3 +176,53 @@ def test_slam_back_end_after_inference_equals_slam_on_the_representations(traine
         assert r.is_loop_closure == s.is_loop_closure
     with pytest.raises(ValueError, match="odometry is required"):
         loc.step({m: X[m][0] for m in X})
+
+
+def test_the_default_inference_is_transforms(trained):
+    """Without a start of its own the localiser infers as many updates as ``transform`` (500)."""
+    net, X = trained
+    one = {m: X[m][5:6] for m in X}
+    r = OnlineLocaliser(net, warm_start=False, amortised=False, tol=0).step(
+        {m: a[0] for m, a in one.items()})
+    _z, info = net.transform(one, tol=0, return_info=True)
+    assert r.n_iter == info["n_iter"][0] == 500 and not r.converged
+    np.testing.assert_allclose(r.z, _z[0], rtol=1e-5, atol=1e-6)
+
+
+def test_raw_steps_use_the_preprocessors_fitted_states(trained):
+    from multipred.data import Preprocessor
+
+    net, X = trained
+    frame = np.random.default_rng(3).integers(0, 256, (2, 4, 3), dtype=np.uint8)
+    touch = X["tactile"][0]
+    plain = OnlineLocaliser(net, warm_start=False, amortised=False, max_iter=20)
+    with pytest.raises(ValueError, match="^raw=True needs the preprocessing"):
+        plain.step({"visual": frame, "tactile": touch}, raw=True)
+    pre = Preprocessor.from_dict({"format": "multipred.Preprocessor", "format_version": 2,
+                                  "fitted": True,
+                                  "modalities": {"visual": {"kind": "image", "shape": [2, 4, 3]}}})
+    loc = OnlineLocaliser(net, warm_start=False, amortised=False, max_iter=20, preprocessor=pre)
+    got = loc.step({"visual": frame, "tactile": touch}, raw=True)  # touch has no stored state
+    want = plain.step({"visual": frame.reshape(-1).astype(np.float64) / 255, "tactile": touch})
+    np.testing.assert_array_equal(got.z, want.z)
+
+
+def test_replay_shows_a_bar_only_when_asked(trained, monkeypatch, capsys):
+    import re
+
+    net, X = trained
+    data = {m: a[:3] for m, a in X.items()}
+    monkeypatch.delenv("MULTIPRED_NO_PROGRESS", raising=False)
+    loc = OnlineLocaliser(net, threshold=0.05, warm_start=False, amortised=False, max_iter=5)
+    poses = [[0.1 * i, -0.2 * i, 0.3] for i in range(3)]  # a list: any array_like
+    res = replay(loc, data, poses=poses)
+    assert capsys.readouterr().err == ""
+    cells = sorted({r.cell for r in res})
+    first = [next(i for i, r in enumerate(res) if r.cell == c) for c in cells]
+    np.testing.assert_array_equal(loc.result().cell_poses, np.asarray(poses)[first])
+    replay(loc.reset(), data, progress=True)
+    err = capsys.readouterr().err
+    assert err.startswith("\rlocalise:") and re.search(r"\d/3 \[[^]]*[\d?]sample/s\]", err), err
+    replay(loc.reset(), data, progress=True, desc="walk")
+    err = capsys.readouterr().err
+    assert err.startswith("\rwalk:") and "localise" not in err, err
