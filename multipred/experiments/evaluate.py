@@ -168,7 +168,7 @@ def _sim_place_recognition(entry, tests, poses, profile, arrays, all_distances, 
     z_all = [arrays.get(f"z/{s}/{full}") for s in names]
     if all(z is not None for z in z_all):
         x, metric = np.concatenate(z_all), "correlation"
-    else:  # a model that only gives distances: the memory reads the within-sequence matrix
+    else:  # a model that only gives distances: the memory reads those of the pooled RSA
         x, metric = all_distances, "precomputed"
     threshold, source = profile.viewcell_threshold, "profile"
     if threshold is None and out.get("roc_2_3"):
