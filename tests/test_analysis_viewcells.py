@@ -140,3 +140,37 @@ def test_threshold_zero_makes_every_sample_a_cell_and_pose_cells_are_stored():
     assert ev.is_relocalisation
     np.testing.assert_array_equal(ev.cell_pose_cell, [1.0, 2.0, 3.0])
     np.testing.assert_array_equal(m.cell_pose_cells, [[1.0, 2.0, 3.0]])
+
+
+def test_cross_set_counts_and_every_kind_of_bad_set_start():
+    X, poses = _hand_case()
+    out = ViewCellMemory(threshold=0.1, metric="euclidean", pose_threshold=0.2).run(X, poses)
+    one = out.cross_set_relocalisations([0])                 # one set: every event in it
+    assert one.dtype == np.int64 and one.tolist() == [[2]]
+    three = out.cross_set_relocalisations(np.array([0, 2, 3]))
+    assert three.dtype == np.int64
+    # sample 2 (set 1) matched cell 0 (made in set 0); sample 3 (set 2) matched cell 1 (set 0)
+    np.testing.assert_array_equal(three, [[0, 0, 0], [1, 0, 0], [1, 0, 0]])
+    assert out.cross_set_relocalisations([0, 4]).tolist() == [[2, 0], [0, 0]]   # last start n-1
+    for bad in ([], [[0, 2]], [1, 3], [0, 2, 2], [0, 3, 2], [0, 5], [0, 2, 7], [0, 6, 2],
+                [0.0, 2.0], [0, 2.5], ["0", "2"]):
+        with pytest.raises(ValueError, match="^set_starts must be increasing"):
+            out.cross_set_relocalisations(bad)
+
+
+def test_loop_closure_quality_is_strict_checked_and_quiet():
+    import warnings
+
+    X, poses = _hand_case()
+    out = ViewCellMemory(threshold=0.1, metric="euclidean", pose_threshold=0.2).run(X, poses)
+    # the two events are 0.1 and 4.0 away: a threshold equal to an error does not count it
+    assert out.loop_closure_quality(pose_threshold=0.1) == 0.0
+    assert out.loop_closure_quality(pose_threshold=4.0) == 0.5
+    assert out.loop_closure_quality(pose_threshold=4.0 + 1e-9) == 1.0
+    for bad in (-1.0, 0.0, float("nan")):
+        with pytest.raises(ValueError, match="^pose_threshold must"):
+            out.loop_closure_quality(pose_threshold=bad)
+    none = ViewCellMemory(0.01, "euclidean").run(np.eye(3), np.zeros((3, 3)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                       # no "mean of empty slice"
+        assert np.isnan(none.loop_closure_quality())

@@ -136,10 +136,10 @@ class ViewCellResult:
         ndarray of int, shape (n_sets, n_sets)
             ``C[a, b]`` = events during set a that matched a cell created during set b.
         """
-        starts = np.asarray(set_starts, dtype=np.int64)
+        starts = np.asarray(set_starts)
         n = self.cell.shape[0]
-        if starts.ndim != 1 or starts.size == 0 or starts[0] != 0 or np.any(np.diff(starts) <= 0) \
-                or starts[-1] >= n:
+        if not np.issubdtype(starts.dtype, np.integer) or starts.ndim != 1 or starts.size == 0 \
+                or starts[0] != 0 or np.any(np.diff(starts) <= 0) or starts[-1] >= n:
             raise ValueError(f"set_starts must be increasing sample indices starting at 0 and "
                              f"below {n}, got {starts.tolist()}")
         idx = self.relocalisations
