@@ -112,3 +112,87 @@ def test_bad_trajectories_are_refused_by_name(ref):
     bad[3, 0] = np.nan
     with pytest.raises(ValueError, match="reference"):
         ate_rmse(ref, bad)
+
+
+def test_rpe_rotation_error_against_a_direct_evaluation(ref):
+    rng = np.random.default_rng(3)
+    est = ref.copy()
+    est[:, 2] += np.cumsum(rng.normal(0, 0.05, 50))       # heading errors of either sign
+    for delta in (1, 3):
+        # the positions agree, so the error motion's rotation is the heading error's change
+        d_err = (est[delta:, 2] - est[:-delta, 2]) - (ref[delta:, 2] - ref[:-delta, 2])
+        d_err = np.mod(d_err + np.pi, 2 * np.pi) - np.pi
+        r = rpe(est, ref, delta=delta)
+        assert r["rotation_rmse"] == pytest.approx(np.sqrt(np.mean(d_err ** 2)), rel=1e-10)
+        assert (r["delta"], r["n"]) == (delta, 50 - delta)
+    assert rpe(est, ref)["delta"] == 1                      # one step by default
+    for bad in (0, -2, 1.5):
+        with pytest.raises(ValueError, match="^delta must"):
+            rpe(est, ref, delta=bad)
+
+
+def test_revisits_at_their_bounds():
+    def walk(second, n_between=6):
+        """A first pose, ``n_between`` steps far away, then ``second``."""
+        far = np.tile([50.0, 50.0, 0.0], (n_between, 1))
+        return np.vstack([[1.0, 2.0, 1.0], far, second])
+
+    near = [1.5, 2.0, 1.0]                      # 0.5 m away exactly, same heading
+    assert not revisits(walk(near), distance_tol=0.5, min_gap=1)[-1]
+    assert revisits(walk(near), distance_tol=0.51, min_gap=1)[-1]
+    # headings: 1.0 and 1.0 agree; 1.0 and 1.0 + pi/2 are exactly the default bound apart
+    assert revisits(walk([1.0, 2.0, 1.0]), heading_tol=0.5, min_gap=1)[-1]
+    assert not revisits(walk([1.0, 2.0, 1.0 + np.pi / 2]), min_gap=1)[-1]
+    assert revisits(walk([1.0, 2.0, 1.0 + np.pi / 2 - 1e-9]), min_gap=1)[-1]
+    # the first visit must be at least min_gap steps earlier: here it is 7 steps earlier
+    assert revisits(walk([1.0, 2.0, 1.0]), min_gap=7)[-1]
+    assert not revisits(walk([1.0, 2.0, 1.0]), min_gap=8)[-1]
+    # the defaults: 0.5 m, pi/2 rad, 50 steps
+    r = np.vstack([[0.0, 0.0, 0.0], np.tile([9.0, 9.0, 0.0], (48, 1)), [[0.4, 0.0, 1.5]] * 2])
+    assert revisits(r).tolist() == [False] * 49 + [False, True]
+    r[-1] = [0.6, 0.0, 0.0]
+    assert not revisits(r)[-1]
+    for kw, name in (({"distance_tol": 0.0}, "distance_tol"), ({"heading_tol": -1.0},
+                     "heading_tol"), ({"min_gap": 0}, "min_gap")):
+        with pytest.raises(ValueError, match=f"^{name} must"):
+            revisits(r, **kw)
+    with pytest.raises(ValueError, match="^reference must"):
+        revisits(r[:, :2])
+
+
+def test_loop_closure_scores_pass_their_tolerances_on_and_check_their_inputs():
+    # out and back along x, coming back turned by 1 rad: a revisit only if 1 rad is tolerated
+    x = np.concatenate([np.arange(10), np.arange(9, -1, -1)]) * 0.2
+    ref = np.column_stack([x, np.zeros(20), np.r_[np.zeros(10), np.ones(10)]])
+    place = np.arange(20)
+    closure = np.zeros(20, bool)
+    place[15], closure[15] = 4, True
+    narrow = loop_closure_scores(ref, closure, place, distance_tol=0.1, heading_tol=0.5,
+                                 min_gap=5)
+    wide = loop_closure_scores(ref, closure, place, distance_tol=0.1, heading_tol=1.5,
+                               min_gap=5)
+    assert (narrow["n_revisits"], narrow["precision"]) == (0, 0.0) and np.isnan(narrow["recall"])
+    assert (wide["n_revisits"], wide["precision"], wide["recall"]) == (8, 1.0, 1 / 8)
+    d = loop_closure_scores(ref, closure, place)
+    assert (d["distance_tol"], d["heading_tol"], d["min_gap"]) == (0.5, np.pi / 2, 50)
+    assert wide["heading_tol"] == 1.5 and wide["min_gap"] == 5
+    # 0/1 integers are read as flags, not as indices
+    two, wrong = closure.copy(), place.copy()
+    wrong[17], two[17] = 9, True                # step 17 is at x = 0.4, step 9 at 1.8
+    flags = loop_closure_scores(ref, two, wrong, distance_tol=0.1, heading_tol=1.5, min_gap=5)
+    assert flags["precision"] == 0.5 and flags["n"] == 2
+    assert loop_closure_scores(ref, two.astype(int), wrong, distance_tol=0.1,
+                               heading_tol=1.5, min_gap=5) == flags
+    bad_place = place.copy()
+    bad_place[3] = -1
+    with pytest.raises(ValueError, match="earlier"):
+        loop_closure_scores(ref, closure, bad_place)
+    bad_place[3] = 4                            # a later step
+    with pytest.raises(ValueError, match="earlier"):
+        loop_closure_scores(ref, closure, bad_place)
+    for c, p in ((closure[:, None], place), (closure, place.astype(float)),
+                 (closure, place[:, None])):
+        with pytest.raises(ValueError, match="is_closure and place_step"):
+            loop_closure_scores(ref, c, p)
+    with pytest.raises(ValueError, match="^reference must"):
+        loop_closure_scores(ref[:, :2], closure, place)

@@ -150,10 +150,10 @@ def loop_closure_scores(reference, is_closure, place_step, *, distance_tol=0.5,
         closures, ``n_revisits``, and the tolerances.
     """
     ref = check_poses(reference, "reference")
-    closure = np.asarray(is_closure, dtype=bool).reshape(-1)
+    closure = np.asarray(is_closure, dtype=bool)
     place = np.asarray(place_step)
-    if closure.shape[0] != ref.shape[0] or place.shape != (ref.shape[0],) or \
-            place.dtype.kind not in "iu":
+    if closure.shape != (ref.shape[0],) or place.shape != (ref.shape[0],) or \
+            not np.issubdtype(place.dtype, np.integer):
         raise ValueError(f"is_closure and place_step must be (n,) arrays (bool, int) with "
                          f"n = {ref.shape[0]}, got shapes {closure.shape} and {place.shape}")
     if np.any(place < 0) or np.any(place > np.arange(ref.shape[0])):
