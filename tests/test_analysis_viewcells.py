@@ -174,3 +174,50 @@ def test_loop_closure_quality_is_strict_checked_and_quiet():
     with warnings.catch_warnings():
         warnings.simplefilter("error")                       # no "mean of empty slice"
         assert np.isnan(none.loop_closure_quality())
+
+
+def test_the_result_carries_the_memorys_pose_settings():
+    X = np.array([[0.0, 0.0], [1.0, 0.0], [0.05, 0.0]])
+    poses = np.array([[0.0, 0.0, 0.0], [5.0, 0.0, 0.0], [0.3, 0.4, 1.0]])
+    mem = ViewCellMemory(0.1, "euclidean", pose_threshold=0.9, rot_scale=0.25, trans_scale=1.5)
+    out = mem.run(X, poses)
+    # sample 2 matched cell 0: 0.25 * 1 rad + 1.5 * 0.5 m
+    assert out.match_error[2] == pytest.approx(0.25 * 1.0 + 1.5 * 0.5)
+    assert (out.pose_threshold, out.rot_scale, out.trans_scale) == (0.9, 0.25, 1.5)
+    assert out.loop_closure_quality() == 0.0                 # 1.0 is not under 0.9
+    assert out.loop_closure_quality(pose_threshold=1.01) == 1.0
+
+
+def test_an_empty_result_keeps_its_dtypes_and_runs_start_afresh():
+    empty = ViewCellMemory(0.1, "euclidean").result()
+    assert empty.cell.dtype == np.int64 and empty.matched_cell.dtype == np.int64
+    assert empty.is_relocalisation.dtype == bool and empty.cell.shape == (0,)
+    assert empty.matched_pose.shape == (0, 3) and empty.poses.shape == (0, 3)
+    X, poses = _hand_case()
+    mem = ViewCellMemory(0.1, "euclidean")
+    first = mem.run(X, poses)
+    again = mem.run(X, poses)                                # reset by default
+    np.testing.assert_array_equal(again.cell, first.cell)
+    more = mem.run(X[:2], poses[:2], reset=False)            # continues: 7 samples
+    assert more.cell.shape == (7,) and more.is_relocalisation[-2:].tolist() == [True, True]
+    with pytest.raises(ValueError, match="X has 3 features, the memory holds 2-d"):
+        mem.run(np.ones((2, 3)), poses[:2], reset=False)
+    # integer representations are the same representations
+    np.testing.assert_array_equal(
+        ViewCellMemory(0.5, "euclidean").run((X * 100).astype(int), poses).cell,
+        ViewCellMemory(0.5, "euclidean").run(X * 100, poses).cell)
+
+
+def test_run_refuses_bad_arrays_by_their_names():
+    X, poses = _hand_case()
+    mem = ViewCellMemory(0.1, "euclidean")
+    for args, msg in (((X[:, 0], poses), "^X must be 2-D"), ((X, poses[:, :2]), "^poses must"),
+                      ((X, poses[:4]), "^X and poses must have the same number of samples"),
+                      ((np.full((5, 2), np.nan), poses), "^X contains 10 NaN")):
+        with pytest.raises(ValueError, match=msg):
+            mem.run(*args)
+    pre = ViewCellMemory(0.1, "precomputed")
+    D = np.abs(np.subtract.outer(X[:, 0], X[:, 0]))
+    # exactly wide enough: row i holds its distances to the i earlier samples
+    np.testing.assert_array_equal(pre.run(D[:, :4], poses).cell,
+                                  ViewCellMemory(0.1, "euclidean").run(X, poses).cell)
