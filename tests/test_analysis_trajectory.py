@@ -13,6 +13,7 @@ from multipred.analysis import (
     rpe,
     write_tum,
 )
+from multipred.analysis.trajectory import aligned
 
 
 def _moved(P, angle, t):
@@ -196,3 +197,83 @@ def test_loop_closure_scores_pass_their_tolerances_on_and_check_their_inputs():
             loop_closure_scores(ref, c, p)
     with pytest.raises(ValueError, match="^reference must"):
         loop_closure_scores(ref[:, :2], closure, place)
+
+
+def test_alignment_turns_the_headings_and_never_reflects(ref):
+    est = _moved(ref, -2.5, (0.3, -4.0))
+    out = aligned(est, ref)
+    np.testing.assert_allclose(out[:, :2], ref[:, :2], atol=1e-10)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (out[:, 2] - ref[:, 2]))), 0.0, atol=1e-10)
+    # a mirror image is best matched by a reflection; the alignment must stay a rotation
+    mirror = ref.copy()
+    mirror[:, 1] *= -1
+    R, _t = align_rigid(mirror, ref)
+    assert np.linalg.det(R) == pytest.approx(1.0) and np.allclose(R.T @ R, np.eye(2))
+    # among rotations, the best one: no rotation by a small angle does better
+    def sse(angle):
+        c, s = np.cos(angle), np.sin(angle)
+        Q = np.array([[c, -s], [s, c]])
+        a = mirror[:, :2] @ Q.T
+        a += ref[:, :2].mean(0) - a.mean(0)
+        return np.sum((a - ref[:, :2]) ** 2)
+    best = np.arctan2(R[1, 0], R[0, 0])
+    assert all(sse(best) <= sse(best + d) + 1e-12 for d in (-1e-3, 1e-3, 0.1, -0.1, np.pi))
+    assert ate_rmse(mirror, ref) == pytest.approx(np.sqrt(sse(best) / 50), rel=1e-9)
+
+
+def test_tum_files_read_comments_line_numbers_and_full_quaternions(tmp_path):
+    # roll 0.3, pitch -0.2, yaw 0.7 (ZYX): the yaw comes back from every component
+    r, pch, y = 0.3, -0.2, 0.7
+    cr, sr, cp, sp, cy, sy = (np.cos(r / 2), np.sin(r / 2), np.cos(pch / 2), np.sin(pch / 2),
+                              np.cos(y / 2), np.sin(y / 2))
+    q = (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+         cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+    f = tmp_path / "q.tum"
+    f.write_text("# t x y z qx qy qz qw\n\n0.5 1 2 0 " + " ".join(repr(float(v)) for v in q) + "\n"
+                 "  # an indented comment\n1.5 3 4 0 0 0 0 1\n")
+    t, P = read_tum(f)
+    np.testing.assert_array_equal(t, [0.5, 1.5])
+    np.testing.assert_allclose(P, [[1, 2, y], [3, 4, 0]], atol=1e-12)
+    f.write_text("# header\n0 1 2 0 0 0 0 1\n\n1 2 3 0 0 0 0 x\n")
+    with pytest.raises(ValueError, match=r"q\.tum:4: not a number"):
+        read_tum(f)
+    empty = tmp_path / "e.tum"
+    empty.write_text("# nothing\n")
+    t, P = read_tum(empty)
+    assert t.shape == (0,) and P.shape == (0, 3)
+
+
+def test_write_tum_refuses_each_bad_times_by_name(tmp_path, ref):
+    t = np.arange(50) * 0.5
+    for bad in (t[:-1], t[:, None], np.r_[t[:-1], np.inf], np.r_[t[:10], t[9], t[11:]]):
+        with pytest.raises(ValueError, match="^times must be 50 finite, strictly increasing"):
+            write_tum(tmp_path / "c.tum", bad, ref)
+    with pytest.raises(ValueError, match="^poses must"):
+        write_tum(tmp_path / "c.tum", t, ref[:, :2])
+    assert not (tmp_path / "c.tum").exists()
+
+
+def test_loop_closure_scores_at_their_bounds():
+    # steps 0-9 out along x (0.2 m apart), 10-19 back; every closure names step 0's place
+    x = np.concatenate([np.arange(10), np.arange(9, -1, -1)]) * 0.2
+    ref = np.column_stack([x, np.zeros(20), np.zeros(20)])
+    ref[19] = [0.1, 0.0, 0.5]                  # 0.1 m and 0.5 rad from step 0
+    place = np.arange(20)
+    closure = np.zeros(20, bool)
+    place[19], closure[19] = 0, True
+    kw = {"distance_tol": 0.1 + 1e-9, "heading_tol": 0.5 + 1e-9, "min_gap": 19}
+    assert loop_closure_scores(ref, closure, place, **kw)["precision"] == 1.0
+    assert loop_closure_scores(ref, closure, place, **{**kw, "distance_tol": 0.1})["precision"] \
+        == 0.0
+    assert loop_closure_scores(ref, closure, place, **{**kw, "heading_tol": 0.5})["precision"] \
+        == 0.0
+    # a place made exactly min_gap steps earlier counts for the recall
+    s = loop_closure_scores(ref, closure, place, **kw)
+    assert (s["n_revisits"], s["recall"]) == (1, 1.0)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")          # no "mean of empty slice"
+        line = np.column_stack([np.arange(20.0), np.zeros(20), np.zeros(20)])   # no revisit
+        none = loop_closure_scores(line, np.zeros(20, bool), np.arange(20), min_gap=5)
+    assert np.isnan(none["precision"]) and np.isnan(none["recall"]) and none["n"] == 0

@@ -182,8 +182,8 @@ def write_tum(path, times, poses) -> Path:
     poses : array_like, shape (n, 3)
     """
     p = check_poses(poses, "poses")
-    t = np.asarray(times, dtype=np.float64).reshape(-1)
-    if t.shape[0] != p.shape[0] or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+    t = np.asarray(times, dtype=np.float64)
+    if t.shape != (p.shape[0],) or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
         raise ValueError(f"times must be {p.shape[0]} finite, strictly increasing timestamps, "
                          f"got shape {t.shape}")
     half = p[:, 2] / 2.0
