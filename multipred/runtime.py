@@ -100,7 +100,9 @@ class LocaliserBase:
         ``modalities`` (name -> layer sizes), ``latent``, ``input_dims``, ``cause_init``,
         ``cause_lr`` (name and ``"latent"`` -> rate), ``slope``, ``criteria`` (name -> array of
         per-layer criteria, module layers then latent -> top), ``weights``, ``latent_weights``,
-        ``amortiser`` (or None), ``preprocessing`` (or None).
+        ``amortiser`` (or None), ``preprocessing`` (or None: a dict whose ``"modalities"``
+        maps a modality name to its state, ``{"kind": "image", "shape": (H, W, C)}`` or
+        ``{"kind": "bounded" | "range", "min": ..., "max": ...}``).
     threshold : float or None
         View-cell novelty threshold on the 1 - Pearson distance (None: no memory).
     warm_start : bool
@@ -170,11 +172,8 @@ class LocaliserBase:
         if pre is None:
             raise ValueError("raw=True needs the preprocessing, which this model does not hold "
                              "(export a trained-model folder, or give preprocessed input)")
-        states = pre.get("modalities")
-        if states is None:  # the two senses' entries of older callers
-            states = {"visual": {"kind": "image", "shape": pre["image_shape"]},
-                      "tactile": {"kind": "bounded", "min": pre["tactile_min"],
-                                  "max": pre["tactile_max"]}}
+        self._check_names(sample)
+        states = pre["modalities"]
         out = {}
         for m, v in sample.items():
             a = np.asarray(v)
@@ -185,16 +184,21 @@ class LocaliserBase:
                 out[m] = image_input(_raw_image(a, state["shape"], f"sample[{m!r}]")[None])[0]
             else:
                 lo = state["min"]
-                t = a.reshape(-1).astype(np.float64)
-                width = self._spec["input_dims"].get(m, t.size)
-                if t.size != width or (np.ndim(lo) and t.shape != np.shape(lo)):
+                t = a.reshape(-1)
+                width = self.input_dims[m]
+                if t.size != width:
                     raise ValueError(f"sample[{m!r}] must hold {width} raw values, got shape "
                                      f"{a.shape}")
+                if np.shape(lo) not in ((), (width,)):
+                    raise ValueError(f"the stored preprocessing of {m!r} holds {np.size(lo)} "
+                                     f"values, the model's input {width}")
                 scale = bounded_input if state["kind"] == "bounded" else range_input
                 out[m] = scale(t[None], lo, state["max"])[0]
         return out
 
-    def _check_sample(self, sample):
+    def _check_names(self, sample):
+        """``sample`` is a non-empty mapping of the model's modality names."""
+
         if not isinstance(sample, Mapping) or not sample:
             raise ValueError("sample must be a non-empty dict modality -> 1-D array, got "
                              f"{type(sample).__name__ if not isinstance(sample, Mapping) else '{}'}")
@@ -202,6 +206,9 @@ class LocaliserBase:
         if unknown:
             raise ValueError(f"sample has unknown modality name(s) {unknown}; the model has "
                              f"{list(self.modalities)}")
+
+    def _check_sample(self, sample):
+        self._check_names(sample)
         dt = self._spec["weights"][next(iter(self.modalities))][0].dtype
         x, present = {}, []
         for m in self.modalities:
@@ -326,8 +333,9 @@ class LocaliserBase:
         raise NotImplementedError
 
 
-def _raw_image(a, shape, name="sample['visual']") -> np.ndarray:
-    """One raw frame, checked against the stored ``(height, width, channels)``, flattened."""
+def _raw_image(a, shape, name) -> np.ndarray:
+    """One raw frame (or its flattening), checked against the stored ``(height, width,
+    channels)``; ``name`` names it in the messages."""
     if a.ndim == 4 and a.shape[0] == 1:
         a = a[0]
     if a.ndim == 3:
@@ -335,7 +343,7 @@ def _raw_image(a, shape, name="sample['visual']") -> np.ndarray:
     elif a.ndim != 1:
         raise ValueError(f"{name} must be one raw image of shape {tuple(shape)} "
                          f"(height, width, channels) or its flattening, got shape {a.shape}")
-    return a.reshape(-1)
+    return a
 
 
 def _sse(target, a, slope):
@@ -380,8 +388,8 @@ class Localiser(LocaliserBase):
         dt = np.float32
         if start is None:
             v = dt(self._spec["cause_init"])
-            c = {m: [np.full((1, s), v, dt) for s in sizes] for m, sizes in self.modalities.items()}
-            z = np.full((1, self.latent), v, dt)
+            c = {m: [np.full((1, s), v) for s in sizes] for m, sizes in self.modalities.items()}
+            z = np.full((1, self.latent), v)  # float32, as v
         else:
             c = {m: [np.array(a, dt) for a in start["causes"][m]] for m in self.modalities}
             z = np.array(start["latent"], dt)
@@ -468,6 +476,14 @@ def _criteria(spec, tol):
 # ---------------------------------------------------------------------- the file
 def read_spec(path) -> dict:
     """Read an exported file into the ``spec`` dict of :class:`LocaliserBase` (float32 arrays).
+
+    Returns
+    -------
+    dict
+        The spec. Its ``preprocessing`` (None if the file holds none) maps ``"modalities"`` to
+        each modality's state: an image's ``shape`` as a tuple, a bounded vector's ``min`` and
+        ``max`` as float64 arrays, a range sensor's as floats; ``image_shape``,
+        ``tactile_min`` and ``tactile_max`` repeat the visual and tactile entries.
 
     Raises
     ------
