@@ -570,7 +570,6 @@ def _read_preprocessing(pre, dims, path) -> dict:
             if kind == "image":
                 shape = tuple(int(v) for v in s["shape"])
                 ok = len(shape) == 3 and (m not in dims or int(np.prod(shape)) == dims[m])
-                state = {"kind": kind, "shape": shape}
             elif kind in ("bounded", "range"):
                 lo = np.asarray(s["min"], np.float64)
                 hi = np.asarray(s["max"], np.float64)
@@ -578,13 +577,17 @@ def _read_preprocessing(pre, dims, path) -> dict:
                     bool(np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))) and \
                     bool(np.all(hi >= lo) if kind == "bounded" else hi > lo) and \
                     (kind == "range" or m not in dims or lo.shape[0] == dims[m])
-                state = {"kind": kind, "min": lo if kind == "bounded" else float(lo),
-                         "max": hi if kind == "bounded" else float(hi)}
             else:
-                ok, state = False, None
-            if not ok:
+                ok = False
+            if not ok:  # checked before any conversion, so the message names the modality
                 raise FileFormatError(f"{path}: the preprocessing of {m!r} ({kind}) is "
                                       "malformed or does not match the model's input width")
+            if kind == "image":
+                state = {"kind": kind, "shape": shape}
+            elif kind == "bounded":
+                state = {"kind": kind, "min": lo, "max": hi}
+            else:
+                state = {"kind": kind, "min": float(lo), "max": float(hi)}
             out["modalities"][str(m)] = state
     except (KeyError, TypeError, ValueError) as exc:
         raise FileFormatError(f"{path}: preprocessing is malformed ({exc!r})") from exc

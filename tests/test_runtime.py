@@ -277,3 +277,131 @@ def test_header_is_plain_json(model_file):
     with np.load(model_file, allow_pickle=False) as z:
         header = json.loads(str(z["__header__"][()]))
     assert header["format"] == FORMAT and header["dtype"] == "float32"
+
+
+# ---------------------------------------------------------------------- every kind, every layer
+# A model of three senses, one of each preprocessing kind, with layers of distinct widths, one
+# cause rate per modality, a non-default leak and cause_init.
+KSIZES = {"visual": [6, 4, 2], "tactile": [3], "range": [5, 2]}
+KDIMS = {"visual": 12, "tactile": 6, "range": 4}
+KLR = {"visual": 3e-3, "tactile": 7e-3, "range": 2e-3, "latent": 5e-3}
+TAC_LO, TAC_HI = [-1, 0, 0, 2, 0, 1], [3, 2, 4, 2, 5, 3]  # JSON integers; feature 3 constant
+PRE2 = {"modalities": {"visual": {"kind": "image", "shape": [2, 2, 3]},
+                       "tactile": {"kind": "bounded", "min": TAC_LO, "max": TAC_HI},
+                       "range": {"kind": "range", "min": 0.05, "max": 2.0}}}
+
+
+def _write_kinds(path, pre=PRE2, slope=0.35, cause_init=0.23, weights=None, edit=None):
+    rng = np.random.default_rng(5)
+    arrays = {}
+    for i, m in enumerate(KSIZES):
+        below = [KDIMS[m]] + KSIZES[m][:-1]
+        for l, (n, nb) in enumerate(zip(KSIZES[m], below)):
+            arrays[f"W_{i}_{l}"] = rng.uniform(-0.6, 0.6, (n, nb)).astype(np.float32)
+        arrays[f"Wz_{i}"] = rng.uniform(-0.6, 0.6, (K, KSIZES[m][-1])).astype(np.float32)
+    if weights is not None:
+        arrays = {k: weights(a.shape) for k, a in arrays.items()}
+    header = {"format": FORMAT, "format_version": FORMAT_VERSION, "dtype": "float32",
+              "modality_order": list(KSIZES), "modalities": KSIZES, "latent": K,
+              "input_dims": KDIMS, "cause_lr": KLR, "cause_init": cause_init, "slope": slope,
+              "criteria": {m: [1e-3] * (len(s) + 1) for m, s in KSIZES.items()},
+              "preprocessing": json.loads(json.dumps(pre)), "amortiser": None}
+    if edit is not None:
+        edit(header["preprocessing"]["modalities"])
+    return save_npz(path, arrays, header)
+
+
+def test_stored_preprocessing_of_every_kind_is_read_back_as_written(tmp_path):
+    pre = read_spec(_write_kinds(tmp_path / "k.npz"))["preprocessing"]
+    states = pre["modalities"]
+    assert states["visual"] == {"kind": "image", "shape": (2, 2, 3)}
+    assert pre["image_shape"] == (2, 2, 3)
+    for got in (states["tactile"]["min"], pre["tactile_min"]):
+        assert got.dtype == np.float64
+        np.testing.assert_array_equal(got, TAC_LO)
+    for got in (states["tactile"]["max"], pre["tactile_max"]):
+        assert got.dtype == np.float64
+        np.testing.assert_array_equal(got, TAC_HI)
+    assert states["tactile"]["kind"] == "bounded"
+    assert states["range"] == {"kind": "range", "min": 0.05, "max": 2.0}
+    assert type(states["range"]["min"]) is float and type(states["range"]["max"]) is float
+    assert set(states) == set(KSIZES)
+
+
+def test_raw_input_of_every_kind_against_hand_scaled_values(tmp_path):
+    loc = load(_write_kinds(tmp_path / "k.npz"), amortised=False, warm_start=False,
+               max_iter=7, tol=0)
+    img = (np.arange(12, dtype=np.uint8) * 21).reshape(2, 2, 3)
+    tac = np.array([[0.0, 3.0, -2.0, 7.0, 2.5, 1.0]])           # one row, shape (1, 6)
+    rng = np.array([0.0, 0.5, 1.0, 3.0])                         # below, inside, beyond the range
+    want = {"visual": img.reshape(-1) / 255.0,
+            "tactile": np.array([1 / 4, 3 / 2, -1 / 2, 5.0, 1 / 2, 0.0]),  # (x - lo) / span
+            "range": (np.clip(rng, 0.05, 2.0) - 0.05) / 1.95}
+    for frame in (img, img[None], img.reshape(-1)):              # (H, W, C), (1, H, W, C), flat
+        out = loc.preprocess({"visual": frame, "tactile": tac, "range": rng})
+        for m, v in want.items():
+            assert out[m].shape == (KDIMS[m],) and out[m].dtype == np.float32, m
+            np.testing.assert_allclose(out[m], v, rtol=1e-6, atol=1e-7, err_msg=m)
+    r = loc.step({"visual": img, "tactile": tac, "range": rng}, raw=True)
+    loc.reset()
+    ref = loc.step({m: v.astype(np.float32) for m, v in want.items()})
+    np.testing.assert_array_equal(r.z, ref.z)
+
+
+def test_a_modality_without_stored_preprocessing_passes_unchanged(tmp_path):
+    pre = {"modalities": {m: s for m, s in PRE2["modalities"].items() if m != "range"}}
+    loc = load(_write_kinds(tmp_path / "k.npz", pre=pre), amortised=False)
+    d = np.array([0.3, 4.0, -1.0, 2.5])
+    out = loc.preprocess({"range": d, "tactile": np.zeros(6)})
+    np.testing.assert_array_equal(out["range"], d)
+    np.testing.assert_allclose(out["tactile"], [0.25, 0, 0, -2, 0, -0.5])
+
+
+@pytest.mark.parametrize("sample, match", [
+    ({"visual": np.zeros((2, 2, 2, 3), np.uint8)}, "one raw image of shape"),   # two frames
+    ({"visual": np.zeros((2, 12), np.uint8)}, "one raw image of shape"),
+    ({"visual": np.zeros((2, 3, 2), np.uint8)},
+     r"sample\['visual'\]: image shape \(2, 3, 2\)"),
+    ({"tactile": np.zeros(5)}, r"sample\['tactile'\] must hold 6 raw values"),
+    ({"range": np.zeros(3)}, r"sample\['range'\] must hold 4 raw values"),
+    ({"range": np.zeros(5)}, r"sample\['range'\] must hold 4 raw values"),
+    ({"smell": np.zeros(3)}, "unknown modality"),
+    ([np.zeros(12)], "non-empty dict"),
+])
+def test_bad_raw_samples_refused_by_name(tmp_path, sample, match):
+    loc = load(_write_kinds(tmp_path / "k.npz"), amortised=False)
+    with pytest.raises(ValueError, match=match):
+        loc.step(sample, raw=True)
+
+
+def test_a_stored_bound_of_another_width_is_refused(tmp_path):
+    from multipred.runtime import Localiser
+
+    spec = read_spec(_write_kinds(tmp_path / "k.npz"))
+    spec["preprocessing"]["modalities"]["tactile"].update(min=np.zeros(5), max=np.ones(5))
+    loc = Localiser(spec, amortised=False)
+    with pytest.raises(ValueError, match="preprocessing of 'tactile' holds 5 values"):
+        loc.preprocess({"tactile": np.zeros(6)})
+
+
+def _set(m, **kw):
+    return lambda states: states[m].update(kw)
+
+
+@pytest.mark.parametrize("edit, match", [
+    (_set("visual", shape=[2, 2, 2]), r"'visual' \(image\)"),        # 8 values, the model 12
+    (_set("visual", shape=[2, 6]), r"'visual' \(image\)"),
+    (_set("range", min=[0.05], max=[2.0]), r"'range' \(range\)"),     # a range is two numbers
+    (_set("range", min=1.0, max=1.0), r"'range' \(range\)"),
+    (_set("range", min=1.0, max=0.5), r"'range' \(range\)"),
+    (_set("range", max=float("inf")), r"'range' \(range\)"),
+    (_set("range", kind="sonar"), r"'range' \(sonar\)"),
+    (_set("tactile", min=[0] * 5, max=[1] * 5), r"'tactile' \(bounded\)"),  # model: 6 inputs
+    (_set("tactile", max=[3, 2, 4, 1, 5, 3]), r"'tactile' \(bounded\)"),    # max < min
+    (_set("tactile", min=0.0, max=1.0), r"'tactile' \(bounded\)"),
+    (_set("tactile", max=[3, 2, 4, 2, 5, float("nan")]), r"'tactile' \(bounded\)"),
+])
+def test_damaged_stored_preprocessing_refused_by_modality(tmp_path, edit, match):
+    path = _write_kinds(tmp_path / "bad.npz", edit=edit)
+    with pytest.raises(FileFormatError, match=match):
+        read_spec(path)
