@@ -578,7 +578,8 @@ def _read_preprocessing(pre, dims, path) -> dict:
                     bool(np.all(hi >= lo) if kind == "bounded" else hi > lo) and \
                     (kind == "range" or m not in dims or lo.shape[0] == dims[m])
             else:
-                ok = False
+                raise FileFormatError(f"{path}: the preprocessing of {m!r} ({kind}) is of no "
+                                      "known kind (image, bounded, range)")
             if not ok:  # checked before any conversion, so the message names the modality
                 raise FileFormatError(f"{path}: the preprocessing of {m!r} ({kind}) is "
                                       "malformed or does not match the model's input width")
@@ -589,6 +590,8 @@ def _read_preprocessing(pre, dims, path) -> dict:
             else:
                 state = {"kind": kind, "min": float(lo), "max": float(hi)}
             out["modalities"][str(m)] = state
+    except FileFormatError:  # already names the modality: not wrapped again
+        raise
     except (KeyError, TypeError, ValueError) as exc:
         raise FileFormatError(f"{path}: preprocessing is malformed ({exc!r})") from exc
     states = out["modalities"]

@@ -300,7 +300,7 @@ def _write_kinds(path, pre=PRE2, slope=0.35, cause_init=0.23, weights=None, edit
             arrays[f"W_{i}_{l}"] = rng.uniform(-0.6, 0.6, (n, nb)).astype(np.float32)
         arrays[f"Wz_{i}"] = rng.uniform(-0.6, 0.6, (K, KSIZES[m][-1])).astype(np.float32)
     if weights is not None:
-        arrays = {k: weights(a.shape) for k, a in arrays.items()}
+        arrays = {k: weights(a.shape).astype(np.float32) for k, a in arrays.items()}
     header = {"format": FORMAT, "format_version": FORMAT_VERSION, "dtype": "float32",
               "modality_order": list(KSIZES), "modalities": KSIZES, "latent": K,
               "input_dims": KDIMS, "cause_lr": KLR, "cause_init": cause_init, "slope": slope,
@@ -403,5 +403,109 @@ def _set(m, **kw):
 ])
 def test_damaged_stored_preprocessing_refused_by_modality(tmp_path, edit, match):
     path = _write_kinds(tmp_path / "bad.npz", edit=edit)
-    with pytest.raises(FileFormatError, match=match):
+    with pytest.raises(FileFormatError, match=match) as info:
         read_spec(path)
+    assert str(info.value).startswith(f"{path}: the preprocessing of")  # one message, not two
+
+
+def _start_mse(spec, x, v, slope):
+    """Per-layer mean squared errors of the constant start ``v``, float64 (module layers, then
+    latent -> top), as the stopping rule reads them before the first update."""
+    out = {}
+    for m, sizes in KSIZES.items():
+        W = [w.astype(np.float64) for w in spec["weights"][m]]
+        Wz = spec["latent_weights"][m].astype(np.float64)
+        mse = []
+        for i, n in enumerate(sizes):
+            target = x[m].astype(np.float64) if i == 0 else np.full(sizes[i - 1], v)
+            a = np.full(n, v) @ W[i]
+            e = target - np.where(a > 0, a, slope * a)
+            mse.append(e @ e / e.size)
+        a = np.full(K, v) @ Wz
+        e = v - np.where(a > 0, a, slope * a)
+        out[m] = mse + [e @ e / sizes[-1]]
+    return out
+
+
+@pytest.mark.parametrize("side", ["above", "below"])
+def test_each_layers_criterion_is_its_own_mean_squared_error(tmp_path, side):
+    path = _write_kinds(tmp_path / "k.npz")
+    spec = read_spec(path)
+    rng = np.random.default_rng(4)
+    x = {m: rng.random(d).astype(np.float32) for m, d in KDIMS.items()}
+    mse = _start_mse(spec, x, 0.23, 0.35)
+    for m, sizes in KSIZES.items():
+        for j in range(len(sizes) + 1):
+            tol = {k: [1e9] * (len(s) + 1) for k, s in KSIZES.items()}
+            tol[m][j] = mse[m][j] * (1.3 if side == "above" else 0.7)
+            loc = load(path, amortised=False, warm_start=False, max_iter=1, tol=tol)
+            r = loc.step(x)
+            assert r.n_iter == 1 and r.converged == (side == "above"), (m, j)
+
+
+def test_a_missing_modalitys_own_layers_are_exempt_but_its_latent_error_counts(tmp_path):
+    path = _write_kinds(tmp_path / "k.npz")
+    rng = np.random.default_rng(4)
+    x = {m: rng.random(d).astype(np.float32) for m, d in KDIMS.items()}
+    sub = {"visual": x["visual"], "range": x["range"]}
+    mse = _start_mse(read_spec(path), dict(x, tactile=np.zeros(6)), 0.23, 0.35)
+    tol = {k: [1e9] * (len(s) + 1) for k, s in KSIZES.items()}
+    tol["tactile"][0] = mse["tactile"][0] * 0.7  # the dropped sense's layer: not counted
+    assert load(path, amortised=False, max_iter=1, tol=tol).step(sub).converged
+    tol["tactile"][1] = mse["tactile"][1] * 0.7  # its latent -> top error: counted
+    assert not load(path, amortised=False, max_iter=1, tol=tol).step(sub).converged
+
+
+@pytest.mark.parametrize("j", [0, 1, 2, 3])
+def test_a_criterion_is_strict_even_for_an_exact_zero_error(tmp_path, j):
+    # cause_init 0 and zero inputs: every error is exactly 0 and stays 0; a criterion of 0 is
+    # never met (mse < tol, as the package), so the run goes to max_iter
+    path = _write_kinds(tmp_path / "z.npz", cause_init=0.0)
+    tol = {k: [1e9] * (len(s) + 1) for k, s in KSIZES.items()}
+    tol["visual"][j] = 0.0
+    r = load(path, amortised=False, warm_start=False, max_iter=4, tol=tol).step(
+        {m: np.zeros(d, np.float32) for m, d in KDIMS.items()})
+    assert (r.n_iter, r.converged) == (4, False)
+    np.testing.assert_array_equal(r.z, 0.0)
+    tol["visual"][j] = 1e-30
+    r = load(path, amortised=False, warm_start=False, max_iter=4, tol=tol).step(
+        {m: np.zeros(d, np.float32) for m, d in KDIMS.items()})
+    assert (r.n_iter, r.converged) == (1, True)
+
+
+def test_load_runs_500_updates_by_default(model_file):
+    assert load(model_file, amortised=False, tol=0).step(_sample()).n_iter == 500
+
+
+def test_start_energies_are_exact_float64_sums(tmp_path):
+    # weights, causes and inputs on coarse binary grids and a leak of 0.25: every error is
+    # exact in float32 but its square is not, so only a float64 sum gives the exact energy
+    grid = np.random.default_rng(8)
+    path = _write_kinds(tmp_path / "e.npz", slope=0.25,
+                        weights=lambda shape: grid.integers(-16, 17, shape) / 16)
+    loc = load(path, amortised=False)
+    W, Wz = loc._spec["weights"], loc._spec["latent_weights"]
+
+    def cand():
+        return {"causes": {m: [grid.integers(-32, 33, (1, n)).astype(np.float32) / 16
+                               for n in s] for m, s in KSIZES.items()},
+                "latent": grid.integers(-32, 33, (1, K)).astype(np.float32) / 16}
+
+    cands = [cand(), cand(), cand()]
+    x = {m: grid.integers(0, 65, (1, d)).astype(np.float32) / 64 for m, d in KDIMS.items()}
+    present = ["visual", "range"]
+    want = np.zeros(3)
+    for k, c in enumerate(cands):
+        for m in present:
+            cs = [a.astype(np.float64)[0] for a in c["causes"][m]]
+            for i, w in enumerate(W[m]):
+                t = x[m].astype(np.float64)[0] if i == 0 else cs[i - 1]
+                a = cs[i] @ w.astype(np.float64)
+                e = t - np.where(a > 0, a, 0.25 * a)
+                want[k] += e @ e
+            a = c["latent"].astype(np.float64)[0] @ Wz[m].astype(np.float64)
+            e = cs[-1] - np.where(a > 0, a, 0.25 * a)
+            want[k] += e @ e
+    got = loc.energies(x, present, cands)
+    assert got.dtype == np.float64
+    np.testing.assert_array_equal(got, want)
