@@ -509,3 +509,208 @@ def test_start_energies_are_exact_float64_sums(tmp_path):
     got = loc.energies(x, present, cands)
     assert got.dtype == np.float64
     np.testing.assert_array_equal(got, want)
+
+
+def _kinds_oracle(spec, x, present, steps, v=0.23, slope=0.35):
+    """The equations of docs/pcn.md in float64 for the three-sense model: one rate per
+    modality and for the latent layer, the file's leak and cause_init."""
+    W = {m: [w.astype(np.float64) for w in ws] for m, ws in spec["weights"].items()}
+    Wz = {m: w.astype(np.float64) for m, w in spec["latent_weights"].items()}
+
+    def f(a):
+        return np.where(a > 0, a, slope * a)
+
+    c = {m: [np.full(s, v) for s in sizes] for m, sizes in KSIZES.items()}
+    z = np.full(K, v)
+    for _ in range(steps):
+        new = {}
+        gz = np.zeros(K)
+        for m, sizes in KSIZES.items():
+            xm = x[m].astype(np.float64) if m in present else np.zeros(KDIMS[m])
+            new[m] = []
+            for i in range(len(sizes)):
+                t = xm if i == 0 else c[m][i - 1]
+                a = c[m][i] @ W[m][i]
+                bottom = -2 * ((t - f(a)) * np.where(a > 0, 1.0, slope)) @ W[m][i].T
+                p_above = f(c[m][i + 1] @ W[m][i + 1]) if i + 1 < len(sizes) else f(z @ Wz[m])
+                new[m].append(c[m][i] - KLR[m] * (bottom + 2 * (c[m][i] - p_above)))
+            if m in present:
+                a = z @ Wz[m]
+                gz += -2 * ((c[m][-1] - f(a)) * np.where(a > 0, 1.0, slope)) @ Wz[m].T
+        c, z = new, z - KLR["latent"] * gz
+    return z
+
+
+@pytest.mark.parametrize("present", [tuple(KSIZES), ("visual",), ("tactile", "range")])
+def test_three_senses_of_unequal_depth_and_rates_match_the_oracle(tmp_path, present):
+    loc = load(_write_kinds(tmp_path / "k.npz"), amortised=False, warm_start=False,
+               max_iter=30, tol=0)
+    rng = np.random.default_rng(6)
+    x = {m: rng.random(d).astype(np.float32) for m, d in KDIMS.items()}
+    r = loc.step({m: x[m] for m in present})
+    assert (r.n_iter, r.start, r.converged) == (30, "cause_init", False)
+    np.testing.assert_allclose(r.z, _kinds_oracle(loc._spec, x, present, 30), rtol=1e-5,
+                               atol=1e-6)
+
+
+def test_a_sample_is_cast_to_float32_like_its_rounded_copy(tmp_path):
+    loc = load(_write_kinds(tmp_path / "k.npz"), amortised=False, warm_start=False,
+               max_iter=40, tol=0)
+    rng = np.random.default_rng(11)
+    x64 = {m: rng.random(d) * 0.9 + 0.05 for m, d in KDIMS.items()}   # float64, many digits
+    a = loc.step(x64)
+    b = loc.step({m: v.astype(np.float32) for m, v in x64.items()})
+    np.testing.assert_array_equal(a.z, b.z)
+    assert a.z.dtype == np.float32
+    c = loc.step({m: v.astype(np.float32)[None] for m, v in x64.items()})  # (1, d) rows
+    np.testing.assert_array_equal(c.z, b.z)
+
+
+@pytest.mark.parametrize("shape", [(1, 1, 12), (2, 6), (12, 1), (3, 4)])
+def test_a_sample_of_the_right_size_but_not_one_row_is_refused(model_file, shape):
+    loc = load(model_file, amortised=False)
+    with pytest.raises(ValueError, match=r"ONE sample of 12 values"):
+        loc.step({"visual": np.zeros(shape, np.float32)})
+
+
+@pytest.mark.parametrize("tol, match", [
+    ({**{m: [1.0] * (len(s) + 1) for m, s in SIZES.items()}, "smell": [1.0]}, r"unknown \['smell'\]"),
+    ({"visual": [1.0, 1.0], "tactile": [1.0] * 3}, r"tol\['visual'\] must hold 3"),
+    ({"visual": [1.0, float("nan"), 1.0], "tactile": [1.0] * 3}, r"tol\['visual'\]"),
+    ({"visual": [1.0] * 3, "tactile": [1.0, -1e-9, 1.0]}, r"tol\['tactile'\]"),
+    (float("inf"), "finite number"), (-1.0, "finite number"), (None, "finite number"),
+    (True, "finite number"), (np.float64("nan"), "finite number"),
+])
+def test_bad_criteria_refused(model_file, tol, match):
+    with pytest.raises(ValueError, match=match):
+        load(model_file, amortised=False, tol=tol)
+
+
+def test_criteria_given_as_rows_read_like_flat_ones(tmp_path):
+    path = _write_kinds(tmp_path / "k.npz")
+    rng = np.random.default_rng(4)
+    x = {m: rng.random(d).astype(np.float32) for m, d in KDIMS.items()}
+    mse = _start_mse(read_spec(path), x, 0.23, 0.35)
+    for side in (1.3, 0.7):
+        tol = {k: np.full((1, len(s) + 1), 1e9) for k, s in KSIZES.items()}
+        tol["visual"][0, 2] = mse["visual"][2] * side
+        r = load(path, amortised=False, warm_start=False, max_iter=1, tol=tol).step(x)
+        assert r.converged == (side > 1)
+
+
+class _Bare:
+    """A LocaliserBase whose inference is the start (for its own defaults)."""
+
+    @staticmethod
+    def make(spec, **kw):
+        from multipred.runtime import LocaliserBase
+
+        class Bare(LocaliserBase):
+            def _refine(self, x, present, start):
+                return start, 0, False
+
+        return Bare(spec, **kw)
+
+
+@pytest.mark.parametrize("make", ["Localiser", "LocaliserBase"])
+def test_the_classes_defaults(model_file, make):
+    from multipred.runtime import Localiser
+
+    spec = read_spec(model_file)
+    build = Localiser if make == "Localiser" else _Bare.make
+    with pytest.raises(ValueError, match="fit_amortiser"):  # amortised=True by default
+        build(spec)
+    loc = build(spec, amortised=False)
+    assert (loc.warm_start, loc.amortised, loc.max_iter, loc.threshold, loc.memory) == \
+        (True, False, 500, None, None)
+    assert build(spec, amortised=False, threshold=0.07).threshold == 0.07
+
+
+@pytest.mark.parametrize("max_iter", [2.5, True, "5", None])
+def test_max_iter_must_be_an_integer(model_file, max_iter):
+    with pytest.raises(ValueError, match="max_iter must be an integer"):
+        load(model_file, amortised=False, max_iter=max_iter)
+
+
+def test_slam_must_be_an_instance_with_pose_cells(model_file):
+    for bad in (object(), "ratslam"):
+        with pytest.raises(ValueError, match="slam must be"):
+            load(model_file, amortised=False, slam=bad)
+
+
+def test_step_results_without_memory_and_the_step_count(model_file):
+    import time
+
+    loc = load(model_file, amortised=False, max_iter=3)
+    assert loc.n_steps == 0
+    t0 = time.perf_counter()
+    r = loc.step(_sample(1))
+    elapsed = time.perf_counter() - t0
+    assert (r.cell, r.is_relocalisation, r.event, r.slam, r.map_pose) == (-1, False, None,
+                                                                          None, None)
+    assert np.isnan(r.distance) and not r.is_loop_closure
+    assert 0 <= r.latency <= elapsed
+    loc.step(_sample(2))
+    assert loc.n_steps == 2
+    loc.reset()
+    assert loc.n_steps == 0 and loc.step(_sample(1)).start == "cause_init"
+    assert loc.n_steps == 1
+
+
+def test_step_results_carry_the_memorys_and_the_back_ends_records(model_file):
+    from multipred.slam import RatSLAM
+
+    loc = load(model_file, amortised=False, max_iter=3, threshold=0.05,
+               slam=RatSLAM(view_threshold=0.1, shape=(9, 9, 36)))
+    r = loc.step(_sample(1), pose=[0.5, 0.25, 1.0], odometry=(0.0, 0.0, 0.0))
+    assert (r.event.cell, r.event.is_relocalisation) == (r.cell, r.is_relocalisation) == (0, False)
+    assert r.event.distance == r.distance == np.inf
+    assert r.slam is not None and r.slam.pose is r.map_pose
+    assert r.is_loop_closure == bool(r.slam.is_loop_closure)
+
+
+def test_diverging_inference_is_refused_without_numpy_warnings(tmp_path):
+    import warnings
+
+    path = _write(tmp_path / "d.npz", edit=lambda h, a: h.update(
+        cause_lr={"visual": 1e3, "tactile": 1e3, "latent": 1e3}))
+    loc = load(path, amortised=False, max_iter=200, tol=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match="inference diverged"):
+            loc.step(_sample(1))
+
+
+def test_version_1_preprocessing_is_read_into_every_entry(tmp_path):
+    def ints(h, a):
+        h["preprocessing"].update(tactile_min=[-1] * 72, tactile_max=[3] * 71 + [-1])
+
+    pre = read_spec(_write(tmp_path / "v1.npz", edit=ints))["preprocessing"]
+    assert pre["image_shape"] == (2, 2, 3)
+    assert pre["modalities"]["visual"] == {"kind": "image", "shape": (2, 2, 3)}
+    tac = pre["modalities"]["tactile"]
+    assert tac["kind"] == "bounded"
+    for got, want in ((pre["tactile_min"], [-1] * 72), (pre["tactile_max"], [3] * 71 + [-1]),
+                      (tac["min"], [-1] * 72), (tac["max"], [3] * 71 + [-1])):
+        assert got.dtype == np.float64
+        np.testing.assert_array_equal(got, want)
+    assert read_spec(_write(tmp_path / "none.npz", pre=False))["preprocessing"] is None
+
+
+@pytest.mark.parametrize("edit", [
+    lambda p: p.update(tactile_max=[3.0] * 71),                          # unequal lengths
+    lambda p: p.update(tactile_min=[-1.0] * 70, tactile_max=[3.0] * 70),  # the model has 72
+    lambda p: p.update(image_shape=[2, 6]),                               # not (H, W, C)
+    lambda p: p.update(image_shape=[2, 2, 2]),                            # 8 values, model 12
+])
+def test_damaged_version_1_preprocessing_refused(tmp_path, edit):
+    path = _write(tmp_path / "bad.npz", edit=lambda h, a: edit(h["preprocessing"]))
+    with pytest.raises(FileFormatError, match=r"preprocessing (tactile_min|image_shape)"):
+        read_spec(path)
+
+
+def test_a_damaged_amortiser_is_refused_naming_the_file(tmp_path):
+    path = _write(tmp_path / "am.npz", edit=lambda h, a: h.update(amortiser={"subsets": []}))
+    with pytest.raises(FileFormatError, match="'A_mu_0' is missing") as info:
+        read_spec(path)
+    assert str(info.value).startswith(f"{path}: amortiser")
