@@ -111,8 +111,8 @@ class LocaliserBase:
         Start from the amortised guess. With ``warm_start`` too, both candidates are scored by
         the energy of the available modalities and the lower one is the start.
     max_iter : int
-        Most inference updates per sample (0 allowed with a warm or amortised start: the start
-        is the answer).
+        Most inference updates per sample (0 allowed with ``amortised``: the start, the
+        amortised guess or the lower-energy warm start, is the answer).
     slam : multipred.slam.RatSLAM, optional
         A SLAM back-end run on every representation after inference; ``step`` then needs
         ``odometry`` and gives ``map_pose`` and ``is_loop_closure``.
@@ -136,9 +136,10 @@ class LocaliserBase:
         if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) \
                 or max_iter < 0:
             raise ValueError(f"max_iter must be an integer >= 0, got {max_iter!r}")
-        if max_iter == 0 and not (self.warm_start or self.amortised):
-            raise ValueError("max_iter=0 needs warm_start or amortised (otherwise every "
-                             "representation is the constant cause_init)")
+        if max_iter == 0 and not self.amortised:
+            raise ValueError("max_iter=0 needs amortised=True (without the amortised guess "
+                             "the first sample has no start, and a warm start alone would "
+                             "keep the constant cause_init)")
         self.max_iter = int(max_iter)
         self.threshold = threshold
         self.memory = None if threshold is None else ViewCellMemory(threshold=threshold)

@@ -714,3 +714,10 @@ def test_a_damaged_amortiser_is_refused_naming_the_file(tmp_path):
     with pytest.raises(FileFormatError, match="'A_mu_0' is missing") as info:
         read_spec(path)
     assert str(info.value).startswith(f"{path}: amortiser")
+
+
+def test_max_iter_0_needs_the_amortised_guess(model_file):
+    # a warm start alone has nothing to start the first sample from, and would then repeat
+    # the constant cause_init for ever
+    with pytest.raises(ValueError, match="max_iter=0 needs amortised"):
+        load(model_file, amortised=False, warm_start=True, max_iter=0)

@@ -17,9 +17,9 @@ def check_localise_options(args):
             raise ValueError(f"--tol must be 'reference' or a number >= 0, got {args.tol!r}")
     if args.max_iter < 0:
         raise ValueError(f"--max-iter must be an integer >= 0, got {args.max_iter}")
-    if args.max_iter == 0 and args.no_warm_start and args.no_amortised:
-        raise ValueError("--max-iter 0 needs a warm or amortised start; drop --no-warm-start "
-                         "or --no-amortised")
+    if args.max_iter == 0 and args.no_amortised:
+        raise ValueError("--max-iter 0 needs the amortised start (a warm start alone has "
+                         "nothing to start the first sample from); drop --no-amortised")
     if args.threshold is not None and not (math.isfinite(args.threshold)
                                            and 0 < args.threshold <= 2):
         raise ValueError(f"--threshold must be a distance in (0, 2] (1 - Pearson), got "
