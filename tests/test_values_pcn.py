@@ -313,3 +313,39 @@ def test_start_energies_use_the_slope_and_the_present_modalities(tmp_path, make)
                                {m: [np.float64(a[0]) for a in c["causes"][m]] for m in SIZES},
                                np.float64(c["latent"][0]), LEAK, present) for c in cands]
         np.testing.assert_allclose(got, want, rtol=1e-5)
+
+
+@pytest.mark.parametrize("make", ["online", "runtime"])
+def test_the_start_is_the_lower_energy_candidate_and_max_iter_0_returns_it(tmp_path, make):
+    net = _model()
+    net.fit_amortiser(_inputs(40, 12), n_components=4, max_iter=60)
+    W, Wz = _weights64(net)
+    path = export_model(net, tmp_path / "m.npz", dtype="float32")
+
+    def build(**kw):
+        return OnlineLocaliser(net, **kw) if make == "online" else load(path, **kw)
+
+    loc = build(warm_start=True, amortised=True, max_iter=6, tol=0)
+    X = _inputs(4, 13)
+    order = [0, 0, 1, 1, 1, 2, 3, 3, 0]  # repeats: refined warm causes beat a fresh guess
+    kinds = []
+    for j in order:
+        x = {m: a[j] for m, a in X.items()}
+        guess = loc.amortiser.predict({m: a[None] for m, a in x.items()})
+        cands = {"amortised": guess} if loc._prev is None else {"amortised": guess,
+                                                                 "warm": loc._prev}
+        e = {k: _oracle_energy(W, Wz, x, {m: [np.float64(a[0]) for a in c["causes"][m]]
+                                          for m in SIZES}, np.float64(c["latent"][0]), LEAK)
+             for k, c in cands.items()}
+        want = min(e, key=e.get)
+        assert abs(e["amortised"] - e.get("warm", np.inf)) > 1e-6 * e[want]  # no near-tie
+        kinds.append(loc.step(x).start)
+        assert kinds[-1] == want
+    assert set(kinds) == {"amortised", "warm"}
+    zero = build(warm_start=False, amortised=True, max_iter=0)
+    x = {m: a[2] for m, a in X.items()}
+    r = zero.step(x)
+    guess = zero.amortiser.predict({m: a[None] for m, a in x.items()})
+    assert (r.n_iter, r.converged, r.start) == (0, False, "amortised")
+    assert r.z.dtype == np.float32
+    np.testing.assert_array_equal(r.z, guess["latent"][0])
