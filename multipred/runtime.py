@@ -100,7 +100,9 @@ class LocaliserBase:
         ``modalities`` (name -> layer sizes), ``latent``, ``input_dims``, ``cause_init``,
         ``cause_lr`` (name and ``"latent"`` -> rate), ``slope``, ``criteria`` (name -> array of
         per-layer criteria, module layers then latent -> top), ``weights``, ``latent_weights``,
-        ``amortiser`` (or None), ``preprocessing`` (or None).
+        ``amortiser`` (or None), ``preprocessing`` (or None: a dict whose ``"modalities"``
+        maps a modality name to its state, ``{"kind": "image", "shape": (H, W, C)}`` or
+        ``{"kind": "bounded" | "range", "min": ..., "max": ...}``).
     threshold : float or None
         View-cell novelty threshold on the 1 - Pearson distance (None: no memory).
     warm_start : bool
@@ -109,8 +111,8 @@ class LocaliserBase:
         Start from the amortised guess. With ``warm_start`` too, both candidates are scored by
         the energy of the available modalities and the lower one is the start.
     max_iter : int
-        Most inference updates per sample (0 allowed with a warm or amortised start: the start
-        is the answer).
+        Most inference updates per sample (0 allowed with ``amortised``: the start, the
+        amortised guess or the lower-energy warm start, is the answer).
     slam : multipred.slam.RatSLAM, optional
         A SLAM back-end run on every representation after inference; ``step`` then needs
         ``odometry`` and gives ``map_pose`` and ``is_loop_closure``.
@@ -134,9 +136,10 @@ class LocaliserBase:
         if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) \
                 or max_iter < 0:
             raise ValueError(f"max_iter must be an integer >= 0, got {max_iter!r}")
-        if max_iter == 0 and not (self.warm_start or self.amortised):
-            raise ValueError("max_iter=0 needs warm_start or amortised (otherwise every "
-                             "representation is the constant cause_init)")
+        if max_iter == 0 and not self.amortised:
+            raise ValueError("max_iter=0 needs amortised=True (without the amortised guess "
+                             "the first sample has no start, and a warm start alone would "
+                             "keep the constant cause_init)")
         self.max_iter = int(max_iter)
         self.threshold = threshold
         self.memory = None if threshold is None else ViewCellMemory(threshold=threshold)
@@ -170,11 +173,8 @@ class LocaliserBase:
         if pre is None:
             raise ValueError("raw=True needs the preprocessing, which this model does not hold "
                              "(export a trained-model folder, or give preprocessed input)")
-        states = pre.get("modalities")
-        if states is None:  # the two senses' entries of older callers
-            states = {"visual": {"kind": "image", "shape": pre["image_shape"]},
-                      "tactile": {"kind": "bounded", "min": pre["tactile_min"],
-                                  "max": pre["tactile_max"]}}
+        self._check_names(sample)
+        states = pre["modalities"]
         out = {}
         for m, v in sample.items():
             a = np.asarray(v)
@@ -185,16 +185,21 @@ class LocaliserBase:
                 out[m] = image_input(_raw_image(a, state["shape"], f"sample[{m!r}]")[None])[0]
             else:
                 lo = state["min"]
-                t = a.reshape(-1).astype(np.float64)
-                width = self._spec["input_dims"].get(m, t.size)
-                if t.size != width or (np.ndim(lo) and t.shape != np.shape(lo)):
+                t = a.reshape(-1)
+                width = self.input_dims[m]
+                if t.size != width:
                     raise ValueError(f"sample[{m!r}] must hold {width} raw values, got shape "
                                      f"{a.shape}")
+                if np.shape(lo) not in ((), (width,)):
+                    raise ValueError(f"the stored preprocessing of {m!r} holds {np.size(lo)} "
+                                     f"values, the model's input {width}")
                 scale = bounded_input if state["kind"] == "bounded" else range_input
                 out[m] = scale(t[None], lo, state["max"])[0]
         return out
 
-    def _check_sample(self, sample):
+    def _check_names(self, sample):
+        """``sample`` is a non-empty mapping of the model's modality names."""
+
         if not isinstance(sample, Mapping) or not sample:
             raise ValueError("sample must be a non-empty dict modality -> 1-D array, got "
                              f"{type(sample).__name__ if not isinstance(sample, Mapping) else '{}'}")
@@ -202,6 +207,9 @@ class LocaliserBase:
         if unknown:
             raise ValueError(f"sample has unknown modality name(s) {unknown}; the model has "
                              f"{list(self.modalities)}")
+
+    def _check_sample(self, sample):
+        self._check_names(sample)
         dt = self._spec["weights"][next(iter(self.modalities))][0].dtype
         x, present = {}, []
         for m in self.modalities:
@@ -326,8 +334,9 @@ class LocaliserBase:
         raise NotImplementedError
 
 
-def _raw_image(a, shape, name="sample['visual']") -> np.ndarray:
-    """One raw frame, checked against the stored ``(height, width, channels)``, flattened."""
+def _raw_image(a, shape, name) -> np.ndarray:
+    """One raw frame (or its flattening), checked against the stored ``(height, width,
+    channels)``; ``name`` names it in the messages."""
     if a.ndim == 4 and a.shape[0] == 1:
         a = a[0]
     if a.ndim == 3:
@@ -335,7 +344,7 @@ def _raw_image(a, shape, name="sample['visual']") -> np.ndarray:
     elif a.ndim != 1:
         raise ValueError(f"{name} must be one raw image of shape {tuple(shape)} "
                          f"(height, width, channels) or its flattening, got shape {a.shape}")
-    return a.reshape(-1)
+    return a
 
 
 def _sse(target, a, slope):
@@ -380,8 +389,8 @@ class Localiser(LocaliserBase):
         dt = np.float32
         if start is None:
             v = dt(self._spec["cause_init"])
-            c = {m: [np.full((1, s), v, dt) for s in sizes] for m, sizes in self.modalities.items()}
-            z = np.full((1, self.latent), v, dt)
+            c = {m: [np.full((1, s), v) for s in sizes] for m, sizes in self.modalities.items()}
+            z = np.full((1, self.latent), v)  # float32, as v
         else:
             c = {m: [np.array(a, dt) for a in start["causes"][m]] for m in self.modalities}
             z = np.array(start["latent"], dt)
@@ -469,6 +478,14 @@ def _criteria(spec, tol):
 def read_spec(path) -> dict:
     """Read an exported file into the ``spec`` dict of :class:`LocaliserBase` (float32 arrays).
 
+    Returns
+    -------
+    dict
+        The spec. Its ``preprocessing`` (None if the file holds none) maps ``"modalities"`` to
+        each modality's state: an image's ``shape`` as a tuple, a bounded vector's ``min`` and
+        ``max`` as float64 arrays, a range sensor's as floats; ``image_shape``,
+        ``tactile_min`` and ``tactile_max`` repeat the visual and tactile entries.
+
     Raises
     ------
     FileNotFoundError
@@ -554,7 +571,6 @@ def _read_preprocessing(pre, dims, path) -> dict:
             if kind == "image":
                 shape = tuple(int(v) for v in s["shape"])
                 ok = len(shape) == 3 and (m not in dims or int(np.prod(shape)) == dims[m])
-                state = {"kind": kind, "shape": shape}
             elif kind in ("bounded", "range"):
                 lo = np.asarray(s["min"], np.float64)
                 hi = np.asarray(s["max"], np.float64)
@@ -562,14 +578,21 @@ def _read_preprocessing(pre, dims, path) -> dict:
                     bool(np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))) and \
                     bool(np.all(hi >= lo) if kind == "bounded" else hi > lo) and \
                     (kind == "range" or m not in dims or lo.shape[0] == dims[m])
-                state = {"kind": kind, "min": lo if kind == "bounded" else float(lo),
-                         "max": hi if kind == "bounded" else float(hi)}
             else:
-                ok, state = False, None
-            if not ok:
+                raise FileFormatError(f"{path}: the preprocessing of {m!r} ({kind}) is of no "
+                                      "known kind (image, bounded, range)")
+            if not ok:  # checked before any conversion, so the message names the modality
                 raise FileFormatError(f"{path}: the preprocessing of {m!r} ({kind}) is "
                                       "malformed or does not match the model's input width")
+            if kind == "image":
+                state = {"kind": kind, "shape": shape}
+            elif kind == "bounded":
+                state = {"kind": kind, "min": lo, "max": hi}
+            else:
+                state = {"kind": kind, "min": float(lo), "max": float(hi)}
             out["modalities"][str(m)] = state
+    except FileFormatError:  # already names the modality: not wrapped again
+        raise
     except (KeyError, TypeError, ValueError) as exc:
         raise FileFormatError(f"{path}: preprocessing is malformed ({exc!r})") from exc
     states = out["modalities"]
