@@ -36,8 +36,8 @@ def _trapezoid(y: np.ndarray, x: np.ndarray) -> float:
 
 
 def _ratio(num: np.ndarray, den: np.ndarray) -> np.ndarray:
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(den > 0, num / np.where(den > 0, den, 1), np.nan)
+    # the inner where keeps every divisor positive: no division by zero, no warning
+    return np.where(den > 0, num / np.where(den > 0, den, 1), np.nan)
 
 
 def cross_distances(Z_query, poses_query, Z_ref=None, poses_ref=None, *,
@@ -292,7 +292,8 @@ def recall_at_n(Z_query, poses_query, Z_ref=None, poses_ref=None, *, n=(1, 5, 10
 
     A reference is a true match when its pose distance to the query is below
     ``pose_threshold``. As in VPR benchmarks, the fraction is taken over the queries that have
-    at least one true match in the reference set.
+    at least one true match in the reference set. References at the same distance rank in
+    the order of their index (a stable sort of each row of distances).
 
     Parameters
     ----------
@@ -306,6 +307,11 @@ def recall_at_n(Z_query, poses_query, Z_ref=None, poses_ref=None, *, n=(1, 5, 10
     -------
     dict
         ``{N: recall}`` for each N, in the order given.
+
+    Notes
+    -----
+    ``O(n_query n_ref)`` time and memory, with no sort: a query's rank is the number of
+    references ahead of its first true match.
     """
     pose_threshold = check_positive_float(pose_threshold, "pose_threshold")
     D, PD = cross_distances(Z_query, poses_query, Z_ref, poses_ref, metric=metric,
@@ -324,14 +330,11 @@ def recall_at_n(Z_query, poses_query, Z_ref=None, poses_ref=None, *, n=(1, 5, 10
     if not np.any(matchable):
         raise ValueError(f"no query has a reference within pose_threshold={pose_threshold}; "
                          f"Recall@N is undefined")
-    k = max(ns)
-    if k < n_ref:
-        top = np.argpartition(D, k - 1, axis=1)[:, :k]
-        top = np.take_along_axis(top, np.argsort(np.take_along_axis(D, top, axis=1), axis=1,
-                                                 kind="stable"), axis=1)
-    else:
-        top = np.argsort(D, axis=1, kind="stable")
-    hit = np.take_along_axis(good, top, axis=1)
-    first = np.where(hit.any(axis=1), hit.argmax(axis=1), k)  # rank of the first true match
-    first = first[matchable]
+    # rank of each query's first true match: the references strictly nearer, and those at the
+    # same distance with a lower index (the order of a stable sort of the row)
+    q = np.arange(D.shape[0])
+    j = np.argmin(np.where(good, D, np.inf), axis=1)  # lowest-index true match at the least distance
+    d = D[q, j][:, None]
+    ahead = (D < d) | ((D == d) & (np.arange(n_ref) < j[:, None]))
+    first = np.count_nonzero(ahead, axis=1)[matchable]
     return {int(v): float(np.mean(first < v)) for v in ns}
