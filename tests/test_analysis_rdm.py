@@ -130,3 +130,140 @@ def test_pose_rdm_refusals():
         pose_rdm(np.ones((3, 3)), rot_scale=-1)
     with pytest.raises(ValueError, match="same shape"):
         paired_pose_distance(np.zeros((3, 3)), np.zeros((2, 3)))
+
+
+def _pose_eq9(pa, pb, rot_scale, trans_scale, full):
+    """Eq. 9 one pair at a time in float64 (``full``: 2 pi, or 360 for degrees)."""
+    out = np.empty((len(pa), len(pb)))
+    for i, a in enumerate(pa):
+        for j, b in enumerate(pb):
+            r = abs(a[2] - b[2]) % full
+            out[i, j] = (trans_scale * np.hypot(a[0] - b[0], a[1] - b[1])
+                         + rot_scale * min(r, full - r))
+    return out
+
+
+_POSES_DEG = np.array([[0.0, 0.0, 359.0], [1.0, 2.0, 1.0], [-3.0, 0.5, 180.0],
+                       [2.0, -1.0, 90.0]])
+
+
+def test_wrap_angle_degrees_and_float64_against_hand_values():
+    np.testing.assert_array_equal(wrap_angle([190, -190, 540, 180, -180], degrees=True),
+                                  [-170, 170, -180, -180, -180])
+    a = np.array([4.0, -4.0, 10.0], dtype=np.float32)
+    w = wrap_angle(a)
+    assert w.dtype == np.float64  # computed in float64 whatever the input precision
+    np.testing.assert_allclose(w, np.float64(a) - 2 * np.pi * np.array([1, -1, 2]),
+                               rtol=0, atol=1e-14)
+
+
+def test_pose_distance_and_rdm_settings_against_oracle():
+    """Non-default scales, degrees and dtype, each against the float64 oracle."""
+    pa, pb = _POSES_DEG, _POSES_DEG[[3, 0, 1]] + [0.5, 0.0, 20.0]
+    ref = _pose_eq9(pa, pb, 0.05, 2.0, 360.0)
+    D = pose_distance(pa, pb, rot_scale=0.05, trans_scale=2.0, degrees=True, dtype=np.float64)
+    assert D.dtype == np.float64
+    np.testing.assert_allclose(D, ref, rtol=1e-13)
+    assert pose_distance(pa, pb).dtype == np.float32  # the documented default
+    np.testing.assert_allclose(pose_distance(pa, pb), _pose_eq9(pa, pb, 0.3, 1.0, 2 * np.pi),
+                               rtol=1e-6)
+    # a zero weight is allowed (>= 0): translation only, rotation only
+    np.testing.assert_allclose(pose_distance(pa, pb, rot_scale=0.0, dtype=np.float64),
+                               _pose_eq9(pa, pb, 0.0, 1.0, 2 * np.pi), rtol=1e-13)
+    np.testing.assert_allclose(pose_distance(pa, pb, trans_scale=0.0, dtype=np.float64),
+                               _pose_eq9(pa, pb, 0.3, 0.0, 2 * np.pi), rtol=1e-13)
+    P = pose_rdm(pa, rot_scale=0.05, trans_scale=2.0, degrees=True, dtype=np.float64)
+    assert P.dtype == np.float64
+    own = _pose_eq9(pa, pa, 0.05, 2.0, 360.0)
+    np.testing.assert_allclose(P, own / own.max(), rtol=1e-13)
+    # a set whose largest distance is below 1 is normalised, too
+    small = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.2, 0.0]])
+    np.testing.assert_allclose(pose_rdm(small, dtype=np.float64),
+                               _pose_eq9(small, small, 0.3, 1.0, 2 * np.pi) / np.hypot(0.1, 0.2),
+                               rtol=1e-13)
+
+
+def test_paired_pose_distance_settings_against_oracle():
+    pa, pb = _POSES_DEG, _POSES_DEG[[3, 0, 1, 2]] + [0.5, 0.0, 20.0]
+    d = paired_pose_distance(pa, pb, rot_scale=0.05, trans_scale=2.0, degrees=True)
+    np.testing.assert_allclose(d, np.diag(_pose_eq9(pa, pb, 0.05, 2.0, 360.0)), rtol=1e-13)
+    rad = np.array([[0.0, 0.0, 3.0], [1.0, 1.0, -3.0]])
+    rb = np.array([[0.0, 1.0, -3.0], [1.0, 1.0, 3.0]])
+    np.testing.assert_allclose(paired_pose_distance(rad, rb),  # radians by default
+                               np.diag(_pose_eq9(rad, rb, 0.3, 1.0, 2 * np.pi)), rtol=1e-13)
+    np.testing.assert_allclose(paired_pose_distance(rad, rb, rot_scale=0.0, trans_scale=0.0),
+                               [0.0, 0.0])
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda p, q: pose_distance(p[:, :2]), r"^poses must have 3 features"),
+    (lambda p, q: pose_distance(p[:, :2], q), r"^poses_a must have 3 features"),
+    (lambda p, q: pose_distance(p, q[:, :2]), r"^poses_b must have 3 features"),
+    (lambda p, q: pose_distance(p, q, rot_scale=-1.0), r"^rot_scale must be a finite number >= 0"),
+    (lambda p, q: pose_distance(p, q, trans_scale=-1.0),
+     r"^trans_scale must be a finite number >= 0"),
+    (lambda p, q: paired_pose_distance(p[:, :2], q), r"^poses_a must have 3 features"),
+    (lambda p, q: paired_pose_distance(p, q[:, :2]), r"^poses_b must have 3 features"),
+    (lambda p, q: paired_pose_distance(p, q, rot_scale=-1.0),
+     r"^rot_scale must be a finite number >= 0"),
+    (lambda p, q: paired_pose_distance(p, q, trans_scale=-1.0),
+     r"^trans_scale must be a finite number >= 0"),
+    (lambda p, q: pose_rdm(p[:, :2]), r"^poses must have 3 features"),
+    (lambda p, q: pose_rdm(p[:1]), r"^poses must have at least 2 row"),
+])
+def test_pose_refusals_name_the_argument(call, match):
+    with pytest.raises(ValueError, match=match):
+        call(_POSES_DEG, _POSES_DEG + 1.0)
+
+
+def test_representation_refusals_name_the_argument():
+    Z = np.random.default_rng(1).normal(size=(5, 4))
+    flat = Z.copy()
+    flat[2] = 0.25
+    for call, match in (
+            (lambda: representation_distance(Z[:, 0], Z), r"^Z_a must be 2-D"),
+            (lambda: representation_distance(Z, Z[:, 0]), r"^Z_b must be 2-D"),
+            (lambda: representation_distance(flat, Z), r"^Z_a has 1 constant row"),
+            (lambda: representation_distance(Z, flat), r"^Z_b has 1 constant row"),
+            (lambda: representation_distance(flat), r"^Z has 1 constant row"),
+            (lambda: representation_rdm(Z[:, 0]), r"^Z must be 2-D"),
+            (lambda: representation_rdm(flat), r"^Z has 1 constant row")):
+        with pytest.raises(ValueError, match=match):
+            call()
+
+
+def test_constant_row_of_large_values_is_refused_and_tiny_row_is_not():
+    """The zero-norm tolerance scales with the largest |value|: a constant row of 123456.7
+    keeps ~4e-11 of rounding after its mean is removed, and is still refused; a row of norm
+    1.5e-12 among values of order 1 is a direction and is kept (cosine)."""
+    Z = np.random.default_rng(2).normal(size=(4, 7))
+    Z[1] = 123456.7
+    with pytest.raises(ValueError, match=r"^Z has 1 constant row"):
+        representation_distance(Z)
+    Y = np.array([[1.5e-12, 0.0], [0.6, 0.8], [0.0, 1.0]])
+    np.testing.assert_allclose(representation_distance(Y, metric="cosine", dtype=np.float64),
+                               cdist(Y, Y, "cosine"), atol=1e-15)
+
+
+def test_integer_and_float32_representations_are_computed_in_float64():
+    rng = np.random.default_rng(3)
+    Zi = rng.integers(-5, 6, size=(6, 5))
+    np.testing.assert_allclose(representation_distance(Zi, metric="euclidean",
+                                                       dtype=np.float64),
+                               cdist(Zi, Zi), rtol=1e-12, atol=1e-12)
+    Zf = rng.normal(size=(6, 5)).astype(np.float32)
+    Z64 = Zf.astype(np.float64)
+    np.testing.assert_allclose(representation_distance(Zf, dtype=np.float64),
+                               cdist(Z64, Z64, "correlation"), rtol=0, atol=1e-13)
+    R = representation_rdm(Zf, dtype=np.float64)
+    assert R.dtype == np.float64
+    np.testing.assert_allclose(R, squareform(pdist(Z64, "correlation")), rtol=0, atol=1e-13)
+
+
+def test_correlation_distance_stays_within_0_and_2():
+    """Unit rows whose dot products round just past -1 and +1 (seed 0: -1 - 2e-16, 1 + 2e-16)
+    still give distances in [0, 2]."""
+    Z = np.random.default_rng(0).normal(size=(6, 5))
+    D = representation_distance(Z, np.concatenate([Z, -Z]), dtype=np.float64)
+    assert D.min() >= 0.0 and D.max() <= 2.0
+    np.testing.assert_allclose(D, cdist(Z, np.concatenate([Z, -Z]), "correlation"), atol=1e-15)
