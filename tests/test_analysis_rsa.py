@@ -1,3 +1,5 @@
+import warnings
+
 import numpy as np
 import pytest
 from scipy import stats
@@ -159,3 +161,63 @@ def test_other_refusals(rdms):
     A = np.random.default_rng(0).random((5, 5))
     with pytest.raises(ValueError, match="symmetric"):
         rsa(A, A.T @ A, method="matrix")
+
+
+def _rowwise_result(n=8, seed=4):
+    rng = np.random.default_rng(seed)
+    D = squareform_rand(rng, n)
+    P = squareform_rand(rng, n)
+    return rsa(D, P, n_boot=0)
+
+
+def squareform_rand(rng, n):
+    X = rng.random((n, n))
+    return X + X.T
+
+
+def test_rho_critical_default_alpha_and_refusals_name_the_argument():
+    t = stats.t.isf(0.001 / 2, 8)
+    assert rho_critical(10) == pytest.approx(t / np.sqrt(8 + t * t), rel=1e-12)
+    for kwargs, match in (({"m": 2}, r"^m must be an integer >= 3"),
+                          ({"m": 10, "alpha": 0.0}, r"^alpha must be a finite number > 0")):
+        with pytest.raises(ValueError, match=match):
+            rho_critical(**kwargs)
+
+
+def test_spearman_p_clips_rho_and_computes_in_float64():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # |rho| = 1 divides by zero: no warning reaches the user
+        p = spearman_p(np.array([1.0 + 1e-9, -1.0 - 1e-9, 1.0, -1.0]), 10)
+    np.testing.assert_array_equal(p, [0.0, 0.0, 0.0, 0.0])
+    r32 = np.array([0.3, -0.55, 0.7], dtype=np.float32)
+    r = r32.astype(np.float64)
+    ref = 2 * stats.t.sf(np.abs(r * np.sqrt(7 / (1 - r * r))), 7)
+    np.testing.assert_allclose(spearman_p(r32, 9), ref, rtol=1e-12)
+
+
+def _bootstrap_oracle(rho, level, n_boot, seed):
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, rho.size, size=(n_boot, rho.size))
+    return tuple(np.quantile(rho[idx].mean(axis=1), [(1 - level) / 2, (1 + level) / 2]))
+
+
+def test_bootstrap_ci_defaults_and_settings_against_oracle():
+    res = _rowwise_result()
+    assert res.bootstrap_ci() == pytest.approx(_bootstrap_oracle(res.rho, 0.95, 1000, 0),
+                                               abs=1e-15)
+    assert res.bootstrap_ci(0.8, 37, 5) == pytest.approx(_bootstrap_oracle(res.rho, 0.8, 37, 5),
+                                                         abs=1e-15)
+    # an interval with a different default would differ from the oracle above
+    assert res.bootstrap_ci(0.95, 1000, 1) != res.bootstrap_ci()
+    assert res.bootstrap_ci(0.95, 1001, 0) != res.bootstrap_ci()
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"level": 0.0}, r"^level must be a finite number > 0"),
+    ({"level": 1.0}, r"^level must be in \(0, 1\), got 1.0"),
+    ({"level": 1.5}, r"^level must be in \(0, 1\), got 1.5"),
+    ({"n_boot": 0}, r"^n_boot must be an integer >= 1"),
+])
+def test_bootstrap_ci_refusals_name_the_argument(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        _rowwise_result().bootstrap_ci(**kwargs)
