@@ -221,3 +221,54 @@ def test_bootstrap_ci_defaults_and_settings_against_oracle():
 def test_bootstrap_ci_refusals_name_the_argument(kwargs, match):
     with pytest.raises(ValueError, match=match):
         _rowwise_result().bootstrap_ci(**kwargs)
+
+
+def test_matrix_method_result_against_scipy():
+    rng = np.random.default_rng(6)
+    D, P = squareform_rand(rng, 7), squareform_rand(rng, 7)
+    iu = np.triu_indices(7, k=1)
+    ref = stats.spearmanr(D[iu], P[iu])
+    res = rsa(D, P, method="matrix", alpha=0.01, ci_level=0.9)
+    assert res.method == "matrix" and res.n_pairs == 21
+    assert res.rho == pytest.approx(ref.statistic, abs=1e-12)
+    assert res.p == pytest.approx(ref.pvalue, rel=1e-9)
+    s = res.summary()
+    assert (s["method"], s["alpha"], s["n_pairs"], s["ci_level"]) == ("matrix", 0.01, 21, 0.9)
+    assert s["rho_critical"] == pytest.approx(rho_critical(21, 0.01), rel=1e-12)
+    assert np.isnan(s["fraction_significant"]) and np.isnan(s["ci_low"])
+
+
+@pytest.mark.parametrize("D, P, kwargs, match", [
+    (np.ones((3, 4)), np.ones((3, 3)), {}, r"^D must be a square"),
+    (np.eye(3), np.ones((3, 4)), {}, r"^P must be a square"),
+    (np.eye(3), np.eye(3), {"include_diagonal": False}, r"^D must have at least 4 samples"),
+    (np.eye(3), np.eye(3), {"alpha": 1.0}, r"^alpha must be in \(0, 1\)"),
+    (np.eye(3), np.eye(3), {"alpha": 0.0}, r"^alpha must be a finite number > 0"),
+    (np.triu(np.ones((4, 4))), np.ones((4, 4)), {"method": "matrix"}, r"^D must be symmetric"),
+    (np.ones((4, 4)) + np.eye(4), np.triu(np.ones((4, 4))), {"method": "matrix"},
+     r"^P must be symmetric"),
+    (np.ones((4, 4)), np.arange(16.0).reshape(4, 4) + np.arange(16.0).reshape(4, 4).T,
+     {"method": "matrix"}, r"^D is constant off the diagonal"),
+    (np.arange(16.0).reshape(4, 4) + np.arange(16.0).reshape(4, 4).T, np.ones((4, 4)),
+     {"method": "matrix"}, r"^P is constant off the diagonal"),
+])
+def test_rsa_refusals_name_the_argument(D, P, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        rsa(D, P, n_boot=0, **kwargs)
+
+
+def test_rowwise_without_diagonal_accepts_four_samples_and_matrix_three():
+    rng = np.random.default_rng(8)
+    D, P = squareform_rand(rng, 4), squareform_rand(rng, 4)
+    res = rsa(D, P, include_diagonal=False, n_boot=0)
+    assert res.n_pairs == 3 and res.rho.shape == (4,)
+    D3, P3 = squareform_rand(rng, 3), squareform_rand(rng, 3)
+    assert rsa(D3, P3, method="matrix", include_diagonal=False).n_pairs == 3
+
+
+def test_rsa_default_interval_against_oracle():
+    rng = np.random.default_rng(9)
+    res = rsa(squareform_rand(rng, 6), squareform_rand(rng, 6))
+    assert res.n_boot == 1000 and res.ci_level == 0.95
+    assert (res.ci_low, res.ci_high) == pytest.approx(
+        _bootstrap_oracle(res.rho, 0.95, 1000, 0), abs=1e-15)
