@@ -261,9 +261,10 @@ def test_integer_and_float32_representations_are_computed_in_float64():
 
 
 def test_correlation_distance_stays_within_0_and_2():
-    """Unit rows whose dot products round just past -1 and +1 (seed 0: -1 - 2e-16, 1 + 2e-16)
-    still give distances in [0, 2]."""
-    Z = np.random.default_rng(0).normal(size=(6, 5))
-    D = representation_distance(Z, np.concatenate([Z, -Z]), dtype=np.float64)
+    """Unit rows whose dot products round past -1 and +1 (seed 2, 50 features: 1 - G reaches
+    2 + 4e-16 and -4e-16 unclipped) still give distances in [0, 2]."""
+    Z = np.random.default_rng(2).normal(size=(8, 50))
+    both = np.concatenate([Z, -Z])
+    D = representation_distance(Z, both, dtype=np.float64)
     assert D.min() >= 0.0 and D.max() <= 2.0
-    np.testing.assert_allclose(D, cdist(Z, np.concatenate([Z, -Z]), "correlation"), atol=1e-15)
+    np.testing.assert_allclose(D, cdist(Z, both, "correlation"), atol=1e-15)
