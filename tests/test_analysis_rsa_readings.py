@@ -71,3 +71,49 @@ def test_bad_input_is_refused(sets):
     with pytest.raises(ValueError, match="alpha"):
         rsa_readings([pair], alpha=1.5)
     assert "all_sets" not in rsa_readings([pair])
+
+
+def test_wilcoxon_positive_sizes_and_degenerate_inputs():
+    from multipred.analysis.rsa_readings import wilcoxon_positive
+    # fewer than 3 finite values, or all zero: no evidence, p = 1
+    assert wilcoxon_positive([0.1, 0.2]) == 1.0
+    assert wilcoxon_positive([0.1, np.nan, 0.2, np.inf]) == 1.0
+    assert wilcoxon_positive([0.0, 0.0, 0.0, 0.0]) == 1.0
+    # 3 values are enough; all equal to 1 is not degenerate
+    for x in ([0.1, 0.2, 0.3], [1.0, 1.0, 1.0], [0.5, -0.1, 0.3, 0.2]):
+        ref = stats.wilcoxon(x, alternative="greater").pvalue
+        assert ref < 1.0
+        assert wilcoxon_positive(x) == pytest.approx(ref, rel=1e-12)
+
+
+def _rand_pair(rng, n):
+    X, Y = rng.random((n, n)), rng.random((n, n))
+    return X + X.T, Y + Y.T
+
+
+@pytest.mark.parametrize("per_set, kwargs, match", [
+    ([(np.ones((3, 4)), np.ones((3, 4)))], {}, r"^per_set\[0\] must be two square"),
+    ([(np.eye(2), np.eye(2))], {}, r"^per_set\[0\] must be two square"),
+    ([(np.eye(3), np.eye(3))], {"alpha": 0.0}, r"^alpha must be a finite number > 0"),
+    ([(np.eye(3), np.eye(3))], {"alpha": 1.0}, r"^alpha must be in \(0, 1\)"),
+])
+def test_rsa_readings_refusals_name_the_argument(per_set, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        rsa_readings(per_set, **kwargs)
+
+
+def test_three_samples_are_accepted_and_significance_is_strict():
+    rng = np.random.default_rng(12)
+    pairs = [_rand_pair(rng, 3), _rand_pair(rng, 5)]
+    out = rsa_readings(pairs, alpha=0.5)
+    assert out["pooled"]["n"] == 8 and out["pooled"]["n_test"] == [3, 5]
+    # alpha set to one row's own p (the smallest among the positive rhos): that row is not
+    # counted, p < alpha is strict
+    from multipred.analysis.rsa import rowwise_spearman, spearman_p
+    rho = np.concatenate([rowwise_spearman(*pr) for pr in pairs])
+    p = np.concatenate([spearman_p(rowwise_spearman(*pr), pr[0].shape[0]) for pr in pairs])
+    pos = rho > 0
+    assert pos.sum() >= 2
+    a = float(np.sort(p[pos])[1])
+    got = rsa_readings(pairs, alpha=a)["pooled"]["fraction_significant"]
+    assert got == pytest.approx(np.mean((p < a) & pos)) and got == pytest.approx(1 / 8)
