@@ -272,3 +272,10 @@ def test_rsa_default_interval_against_oracle():
     assert res.n_boot == 1000 and res.ci_level == 0.95
     assert (res.ci_low, res.ci_high) == pytest.approx(
         _bootstrap_oracle(res.rho, 0.95, 1000, 0), abs=1e-15)
+
+
+def test_bootstrap_in_two_blocks_against_oracle():
+    """8 rhos: a block holds 2**22 // 8 = 524288 resamples; 524293 take two blocks."""
+    res = _rowwise_result()
+    assert res.bootstrap_ci(0.9, 524293, 3) == pytest.approx(
+        _bootstrap_oracle(res.rho, 0.9, 524293, 3), abs=1e-15)
