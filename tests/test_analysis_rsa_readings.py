@@ -79,6 +79,7 @@ def test_wilcoxon_positive_sizes_and_degenerate_inputs():
     assert wilcoxon_positive([0.1, 0.2]) == 1.0
     assert wilcoxon_positive([0.1, np.nan, 0.2, np.inf]) == 1.0
     assert wilcoxon_positive([0.0, 0.0, 0.0, 0.0]) == 1.0
+    assert wilcoxon_positive(np.zeros(30)) == 1.0  # scipy's normal approximation gives NaN
     # 3 values are enough; all equal to 1 is not degenerate
     for x in ([0.1, 0.2, 0.3], [1.0, 1.0, 1.0], [0.5, -0.1, 0.3, 0.2]):
         ref = stats.wilcoxon(x, alternative="greater").pvalue
