@@ -173,7 +173,7 @@ def test_pose_distance_and_rdm_settings_against_oracle():
     np.testing.assert_allclose(pose_distance(pa, pb, trans_scale=0.0, dtype=np.float64),
                                _pose_eq9(pa, pb, 0.3, 0.0, 2 * np.pi), rtol=1e-13)
     P = pose_rdm(pa, rot_scale=0.05, trans_scale=2.0, degrees=True, dtype=np.float64)
-    assert P.dtype == np.float64
+    assert P.dtype == np.float64 and pose_rdm(pa).dtype == np.float32
     own = _pose_eq9(pa, pa, 0.05, 2.0, 360.0)
     np.testing.assert_allclose(P, own / own.max(), rtol=1e-13)
     # a set whose largest distance is below 1 is normalised, too
