@@ -279,3 +279,22 @@ def test_bootstrap_in_two_blocks_against_oracle():
     res = _rowwise_result()
     assert res.bootstrap_ci(0.9, 524293, 3) == pytest.approx(
         _bootstrap_oracle(res.rho, 0.9, 524293, 3), abs=1e-15)
+
+
+def test_rowwise_result_settings_and_strict_significance():
+    rng = np.random.default_rng(10)
+    D, P = squareform_rand(rng, 9), squareform_rand(rng, 9)
+    first = rsa(D, P, n_boot=0)
+    np.testing.assert_allclose(first.rho, [stats.spearmanr(D[i], P[i]).statistic
+                                           for i in range(9)], atol=1e-12)
+    rho, p = first.rho, first.p
+    a = float(np.sort(p[rho > 0])[1])  # alpha equal to a positive row's own p
+    res = rsa(D, P, alpha=a, n_boot=37, ci_level=0.9, seed=5)
+    assert res.n_boot == 37 and res.ci_level == 0.9
+    assert res.rho_critical == pytest.approx(rho_critical(9, a), rel=1e-12)
+    assert (res.ci_low, res.ci_high) == pytest.approx(_bootstrap_oracle(res.rho, 0.9, 37, 5),
+                                                      abs=1e-15)
+    np.testing.assert_array_equal(res.significant, (p < a) & (rho > 0))
+    assert res.significant.sum() == 1  # p < alpha is strict
+    with pytest.raises(ValueError, match=r"^n_boot must be an integer >= 0"):
+        rsa(D, P, n_boot=-1)
