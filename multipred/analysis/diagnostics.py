@@ -16,6 +16,7 @@ import numpy as np
 from scipy import stats
 
 from multipred._validation import check_array, check_positive_float, check_positive_int
+from multipred.analysis._common import check_poses
 from multipred.analysis.controls import random_control
 from multipred.analysis.rdm import METRICS, pose_rdm, representation_rdm
 from multipred.analysis.rsa import rsa
@@ -41,11 +42,9 @@ def contact_statistics(contacts) -> dict:
         no sample has a contact).
     """
     c = check_array(contacts, "contacts", ndim=2)
-    if c.dtype != bool:
-        if not np.all((c == 0) | (c == 1)):
-            raise ValueError("contacts must be boolean (or 0/1) flags, got other values")
-        c = c.astype(bool)
-    count = c.sum(axis=1)
+    if c.dtype != bool and not np.all((c == 0) | (c == 1)):
+        raise ValueError("contacts must be boolean (or 0/1) flags, got other values")
+    count = c.sum(axis=1)  # of 0/1 flags: the number of touching whiskers, whatever the dtype
     touching = count > 0
     return {"contact_share": float(touching.mean()),
             "whiskers_per_contact": float(count[touching].mean()) if touching.any() else
@@ -110,7 +109,7 @@ def set_diagnostics(features: Mapping, poses, contacts=None, *, alpha: float = 0
                              f"{sorted(features)}")
         if metric not in METRICS:
             raise ValueError(f"metrics[{name!r}] must be one of {METRICS}, got {metric!r}")
-    poses = check_array(poses, "poses", ndim=2, n_features=3, dtype=np.float64)
+    poses = check_poses(poses, "poses")
     n = poses.shape[0]
     summary: dict = {}
     if contacts is not None:
