@@ -3,7 +3,7 @@ import re
 import numpy as np
 import pytest
 
-from multipred.experiments.claims import check_claims, mean_rho_p
+from multipred.experiments.claims import check_claims, claim_margins, mean_rho_p
 from multipred.experiments.profiles import CONDITIONS, PAPER, QUICK, get_profile
 from multipred.experiments.report import render_markdown
 
@@ -330,3 +330,33 @@ def test_claim_margins_are_the_distances_of_each_rule_from_its_bound():
     m["multipred"]["rsa"]["both"]["sets"]["test3"]["mean_rho"] = 0.18   # the smallest set
     got = claim_margins(m, "sim", 0.001)["sim_all_sets_significant"]
     assert got["min(mean rho - rho_critical)"] == pytest.approx(0.18 - rho_c, rel=1e-9)
+
+
+def test_claims_with_exactly_the_three_models_and_the_evidence_of_the_edge_cases():
+    m = _distinct_run()
+    del m["random"]                                   # the three models and nothing else
+    claims = check_claims(m, "sim", 0.001)
+    assert claims["mpn_beats_jmvae_rsa"]["reproduced"] is True
+    assert claims["all_models_significant_visual"]["reproduced"] is True
+    m = _distinct_run()
+    for name in ("multipred", "jmvae-kl"):
+        del m[name]["rsa"]["visual"], m[name]["rsa"]["tactile"]
+    assert check_claims(m, "sim", 0.001)["sim_roc"]["evidence"].endswith(
+        "this run has no condition visual, tactile")
+    m = _distinct_run()
+    m["random"]["rsa"]["both"]["pooled"]["fraction_significant"] = 0.3
+    assert check_claims(m, "sim", 0.001)["random_control_null"]["evidence"].startswith(
+        "30.0 % of samples significant; mean rho 0.020")
+
+
+def test_claim_margins_use_the_runs_alpha_and_count_missing_directions_as_none():
+    from scipy import stats
+
+    m = _distinct_run()
+    t = stats.t.isf(0.01 / 2, 398)
+    got = claim_margins(m, "sim", 0.01)["sim_all_sets_significant"]
+    assert got["min(mean rho - rho_critical)"] == pytest.approx(0.2 - t / np.sqrt(398 + t * t),
+                                                                rel=1e-9)
+    m["multipred"]["viewcells"]["closures"] = {"test3->test2": 3, "test6->test5": 2,
+                                               "test1->test5": 1}
+    assert claim_margins(m, "sim", 0.001)["sim_loop_closures"] == {"fewest events": 1.0}
