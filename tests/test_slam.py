@@ -397,6 +397,14 @@ def _roll_convolve(P, k, axes_wrap=(True, True, True)):
     return out
 
 
+def _full_attractor(P, ke, ki, inhibition=2e-5):
+    """The attractor step on the whole grid, by shifted copies (no cropping)."""
+    E = _roll_convolve(P, ke)
+    A = E - _roll_convolve(E, ki)
+    A = np.where(A >= inhibition, A - inhibition, 0.0)
+    return A / A.sum()
+
+
 def test_convolution_without_wrap_reads_zeros_beyond_the_ends():
     rng = np.random.default_rng(11)
     P = rng.random((6, 7, 8))
@@ -430,10 +438,7 @@ def test_the_attractor_on_arcs_of_every_length_equals_the_full_computation():
                         pos[a] = (5 + int(rng.integers(-1, 2))) % shape[a]
                     P[tuple(pos)] += rng.random() + 0.1
             P /= P.sum()
-            E = _roll_convolve(P, ke)
-            A = E - _roll_convolve(E, ki)
-            A = np.where(A >= 2e-5, A - 2e-5, 0.0)
-            np.testing.assert_allclose(N.attractor(P, ke, ki, 2e-5), A / A.sum(),
+            np.testing.assert_allclose(N.attractor(P, ke, ki, 2e-5), _full_attractor(P, ke, ki),
                                        rtol=1e-11, atol=1e-16, err_msg=f"{axis} {length}")
 
 
@@ -451,10 +456,7 @@ def test_the_attractor_on_sparse_arcs_equals_the_full_computation():
                 pos[axis] = c % n
                 P[tuple(pos)] = 1.0 + i
             P /= P.sum()
-            E = _roll_convolve(P, ke)
-            A = E - _roll_convolve(E, ki)
-            A = np.where(A >= 2e-5, A - 2e-5, 0.0)
-            np.testing.assert_allclose(N.attractor(P, ke, ki, 2e-5), A / A.sum(),
+            np.testing.assert_allclose(N.attractor(P, ke, ki, 2e-5), _full_attractor(P, ke, ki),
                                        rtol=1e-11, atol=1e-16, err_msg=f"{axis} {cells}")
 
 
