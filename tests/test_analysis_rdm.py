@@ -268,3 +268,44 @@ def test_correlation_distance_stays_within_0_and_2():
     D = representation_distance(Z, both, dtype=np.float64)
     assert D.min() >= 0.0 and D.max() <= 2.0
     np.testing.assert_allclose(D, cdist(Z, both, "correlation"), atol=1e-15)
+
+
+def test_row_blocks_cover_the_rows_in_steps_of_elements_over_columns():
+    def blocks(*args, **kw):
+        return [(s.start, s.stop) for s in _common.row_blocks(*args, **kw)]
+
+    assert blocks(10, 3, elements=7) == [(0, 2), (2, 4), (4, 6), (6, 8), (8, 10)]
+    assert blocks(4, 1, elements=3) == [(0, 3), (3, 4)]
+    assert blocks(3, 5, elements=2) == [(0, 1), (1, 2), (2, 3)]  # at least one row a block
+    assert blocks(3, 0, elements=2) == [(0, 2), (2, 3)]  # no columns counts as one
+
+
+def test_matrix_checks_default_names_sizes_and_float_conversion():
+    with pytest.raises(ValueError, match="^dtype must be float32"):
+        _common.check_dtype(np.int32)
+    with pytest.raises(ValueError, match="^poses must be 2-D"):
+        _common.check_poses(np.zeros((2, 2, 3)))
+    with pytest.raises(ValueError, match="^poses must be 2-D"):
+        _common.check_poses(np.zeros(3))
+    assert _common.check_poses(np.zeros((2, 3), np.float32)).dtype == np.float64
+    assert _common.check_square(np.eye(3), "D").shape == (3, 3)  # three samples are enough
+    for check in (_common.check_square, _common.check_matrix):
+        with pytest.raises(ValueError, match="^D contains 1 NaN"):
+            check(np.diag([1.0, np.nan, 1.0]), "D")
+        assert check(np.eye(3, dtype=np.int64), "D").dtype == np.float64
+        assert check(np.eye(3, dtype=np.float32), "D").dtype == np.float32
+    with pytest.raises(ValueError, match="^S must be 2-D"):
+        _common.check_matrix(np.zeros(3), "S")
+
+
+def test_symmetry_tolerance_is_relative_to_the_largest_magnitude_and_strict():
+    A = np.zeros((3, 3))
+    A[0, 1] = 1.5e-5  # below 1 the scale is 1: off by 1.5 rtol
+    with pytest.raises(ValueError, match=r"^A must be symmetric.*A\[0, 1\] != A\[1, 0\]"):
+        _common.check_symmetric(A, "A")
+    B = np.full((3, 3), 100.0)
+    B[0, 1] += 5e-4  # 0.5 rtol of the largest magnitude
+    _common.check_symmetric(B, "B")
+    C = np.zeros((3, 3))
+    C[0, 1] = 0.5
+    _common.check_symmetric(C, "C", rtol=0.5)  # a difference equal to the tolerance passes
