@@ -313,3 +313,48 @@ def test_glorot_initialisation():
     other = MultiPredNet({"visual": [300, 40]}, latent=20, seed=3, dtype="float32")
     other.initialize({"visual": 500})
     assert np.allclose(other.weights["visual"][0], W, atol=1e-7)
+
+
+def test_infer_many_follows_the_oracle_for_each_dict_and_its_drop_out():
+    X, mods = small_problem(4, n=9)
+    net = MultiPredNet(mods, latent=3, cause_lr=RATES_C, weight_lr=RATES_W, dtype="float64",
+                       seed=3)
+    net.fit(X, epochs=3, batch_size=3, inference_steps=4, progress=False)
+    assert repr(net) == "MultiPredNet({visual: [9, 5], tactile: [6, 4]}, latent=3, dtype=float64)"
+    crit = [0.4, 0.12, 0.2, 0.08, 0.08, 0.08]
+    tol = {"visual": crit[0:2] + [crit[4]], "tactile": crit[2:4] + [crit[5]]}
+    sets = [(("visual", "tactile"), slice(0, 5)), (("visual",), slice(2, 9)),
+            (("tactile",), slice(0, 4))]
+    datasets = [{m: X[m][rows] for m in present} for present, rows in sets]
+    out = net.infer_many(datasets, max_iter=50, tol=tol, batch_size=4)  # rows of 3 dicts mixed
+    assert len(out) == len(sets)
+    iters = []
+    for (present, rows), data, r in zip(sets, datasets, out):
+        Zo, it = oracle_infer({m: X[m][rows] for m in mods}, net.weights, net.latent_weights,
+                              RATES_C, crit, 50, present)
+        assert rel(r["latent"], Zo) < 1e-9 and np.array_equal(r["n_iter"], it)
+        assert r["converged"][it < 50].all()
+        alone = net.infer(data, max_iter=50, tol=tol, batch_size=4)
+        assert np.array_equal(r["converged"], alone["converged"])
+        for m in mods:
+            for got, ref in zip(r["causes"][m], alone["causes"][m], strict=True):
+                assert got.shape == ref.shape and rel(got, ref) < 1e-9
+        iters.append(it)
+    assert len(set(np.concatenate(iters).tolist())) > 1  # the criteria stopped rows apart
+    net.infer_many(datasets, max_iter=50, tol=tol, batch_size=4)
+    assert np.array_equal(net.n_iter_, np.concatenate(iters))
+    by_default, alone = net.infer_many(datasets[:1])[0], net.infer(datasets[0])  # 500, reference
+    assert np.array_equal(by_default["n_iter"], alone["n_iter"])
+    assert rel(by_default["latent"], alone["latent"]) < 1e-9
+    for bad in ({"visual": X["visual"]}, []):
+        with pytest.raises(ValueError, match="^datasets must be a non-empty list"):
+            net.infer_many(bad)
+    with pytest.raises(ValueError, match=r"datasets\[1\]"):
+        net.infer_many([datasets[0], {"visual": X["visual"][:, :3]}])
+    for kw in ("max_iter", "batch_size"):
+        with pytest.raises(ValueError, match=f"^{kw}"):
+            net.infer_many(datasets, **{kw: 0})
+    wild = MultiPredNet(mods, latent=3, cause_lr=1e3, dtype="float64", seed=3)
+    wild.initialize({m: a.shape[1] for m, a in X.items()})
+    with pytest.raises(ValueError, match="^inference diverged"):
+        wild.infer_many(datasets, max_iter=200, tol=0)
