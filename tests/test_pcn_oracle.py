@@ -358,3 +358,69 @@ def test_infer_many_follows_the_oracle_for_each_dict_and_its_drop_out():
     wild.initialize({m: a.shape[1] for m, a in X.items()})
     with pytest.raises(ValueError, match="^inference diverged"):
         wild.infer_many(datasets, max_iter=200, tol=0)
+
+
+def test_construction_checks_each_setting_by_name_and_starts_unfitted():
+    mods = {"visual": [9, 5], "tactile": [6, 4]}
+    net = MultiPredNet(mods, latent=3, leak=0.0, n_threads=2, dtype="float64")
+    assert net.leak == 0.0 and net.n_threads == 2  # a leak of 0 is allowed (a plain ReLU)
+    assert net.weights is None and net.latent_weights is None and net.input_dims_ is None
+    assert net.n_iter_ is None and net.history_ == []
+    for kw, match in (({"leak": 1.0}, r"^leak must be in \[0, 1\)"), ({"leak": -0.1}, "^leak"),
+                      ({"n_threads": 0}, "^n_threads"), ({"seed": -1}, "^seed")):
+        with pytest.raises(ValueError, match=match):
+            MultiPredNet(mods, latent=3, **kw)
+    dims = {"visual": 12, "tactile": 7}
+    MultiPredNet(mods, latent=3, seed=None).initialize(dims)
+    # a Generator is drawn from as it is: two in the same state give the same weights
+    a, b = (MultiPredNet(mods, latent=3, seed=np.random.default_rng(4)).initialize(dims)
+            for _ in range(2))
+    assert np.array_equal(a.latent_weights["visual"], b.latent_weights["visual"])
+    for bad, match in (({3: [4]}, "^modality names must be non-empty strings"),
+                       ({"": [4]}, "^modality names must be non-empty strings"),
+                       ({"visual": 5}, r"^modalities\['visual'\] must be a non-empty list"),
+                       ({"visual": "ab"}, r"^modalities\['visual'\] must be a non-empty list")):
+        with pytest.raises(ValueError, match=match):
+            MultiPredNet(bad, latent=3)
+
+
+def test_replaced_weights_are_checked_by_name_and_converted_only_when_needed():
+    X, _ = small_problem(5, n=4)
+    mods = {"visual": [9, 5, 4], "tactile": [6, 4]}  # three layers: every one is checked
+
+    def model():
+        return MultiPredNet(mods, latent=3, dtype="float64", seed=1, backend="numpy").initialize(
+            {m: a.shape[1] for m, a in X.items()})
+
+    for layer in (1, 2):
+        net = model()
+        net.weights["visual"][layer] = net.weights["visual"][layer][:, :-1]
+        with pytest.raises(ValueError, match=rf"^weights\['visual'\]\[{layer}\] must have shape"):
+            net.transform(X, max_iter=1)
+    net = model()
+    net.weights["visual"][0] = net.weights["visual"][0][0]
+    with pytest.raises(ValueError, match=r"^weights\['visual'\]\[0\] must be 2-D"):
+        net.transform(X, max_iter=1)
+    net = model()
+    net.latent_weights["tactile"] = net.latent_weights["tactile"][:, :-1]
+    with pytest.raises(ValueError, match=r"^latent_weights\['tactile'\] must have shape"):
+        net.transform(X, max_iter=1)
+    for weights in (lambda w: list(w.values()), lambda w: {**w, "visual": w["visual"][:2]}):
+        net = model()
+        net.weights = weights(net.weights)
+        with pytest.raises(ValueError, match=r"^weights\['visual'\] must be a list of 3 arrays"):
+            net.transform(X, max_iter=1)
+    net = model()
+    ref = net.transform(X, max_iter=3, tol=0)
+    kept = net.weights["visual"][0]
+    frozen = net.weights["visual"][1].copy()
+    frozen.flags.writeable = False
+    net.weights["visual"][1] = frozen
+    net.weights["visual"][2] = np.asfortranarray(net.weights["visual"][2])
+    net.weights["tactile"][0] = net.weights["tactile"][0].astype(np.float32).astype(np.float64)
+    net.weights["tactile"][1] = net.weights["tactile"][1].astype(np.float32)
+    z = net.transform(X, max_iter=3, tol=0)
+    assert net.weights["visual"][0] is kept  # a conforming array is used as it is
+    for w in net.weights["visual"] + net.weights["tactile"]:
+        assert w.dtype == np.float64 and w.flags.c_contiguous and w.flags.writeable
+    np.testing.assert_allclose(z, ref, rtol=1e-6)
