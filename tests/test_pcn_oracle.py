@@ -358,3 +358,155 @@ def test_infer_many_follows_the_oracle_for_each_dict_and_its_drop_out():
     wild.initialize({m: a.shape[1] for m, a in X.items()})
     with pytest.raises(ValueError, match="^inference diverged"):
         wild.infer_many(datasets, max_iter=200, tol=0)
+
+
+# --- mutation survivors: the generative and inference path (decode, reconstruct, energy, infer, transform, _prepare, fit_amortiser)
+LEAK_B, INIT_B = 0.35, 0.23  # neither the default slope nor the default cause_init
+
+
+def _net_b(dtype="float64", backend="auto", wide=False, n=9, seed=6):
+    """An initialised (untrained) model with non-default rates, slope and start, and its data."""
+    X, mods = small_problem(seed, n=n, wide=wide)
+    net = MultiPredNet(mods, latent=3, cause_lr=RATES_C, weight_lr=RATES_W, dtype=dtype,
+                       leak=LEAK_B, cause_init=INIT_B, seed=seed, backend=backend)
+    net.initialize({m: a.shape[1] for m, a in X.items()})
+    return net, X
+
+
+def _decode64(net, Z, linear=False):
+    """``f(...f(f(Z Wz) W_{L-1})... W_0)`` in float64, layer by layer (no f when linear)."""
+    act = (lambda a: a) if linear else (lambda a: f(a, LEAK_B))
+    out = {}
+    for m in net.modalities:
+        h = act(np.asarray(Z, np.float64) @ np.asarray(net.latent_weights[m], np.float64))
+        for W in reversed(net.weights[m]):
+            h = act(h @ np.asarray(W, np.float64))
+        out[m] = h
+    return out
+
+
+def _energy64(net, X, causes):
+    """Sum of every squared prediction error (module layers and latent -> top), float64."""
+    total = 0.0
+    z = np.asarray(causes["latent"], np.float64)
+    for m in net.modalities:
+        c = [np.asarray(a, np.float64) for a in causes["causes"][m]]
+        for i, W in enumerate(net.weights[m]):
+            t = np.asarray(X[m], np.float64) if i == 0 else c[i - 1]
+            total += float(np.sum((t - f(c[i] @ np.asarray(W, np.float64), LEAK_B)) ** 2))
+        Wz = np.asarray(net.latent_weights[m], np.float64)
+        total += float(np.sum((c[-1] - f(z @ Wz, LEAK_B)) ** 2))
+    return total
+
+
+def test_decode_infer_and_fit_amortiser_refuse_bad_input_by_its_name():
+    net, X = _net_b()
+    with pytest.raises(ValueError, match=r"^data\['visual'\] must have 12 features"):
+        net.transform({"visual": X["visual"][:, :3]})
+    with pytest.raises(ValueError, match=r"^data\['tactile'\] must have 7 features"):
+        net.energy({"tactile": X["tactile"][:, :2]})
+    for kw in ("max_iter", "batch_size"):
+        with pytest.raises(ValueError, match=f"^{kw} must be an integer >= 1, got 0"):
+            net.infer(X, **{kw: 0})
+    with pytest.raises(ValueError, match="^batch_size must be an integer >= 1, got 0"):
+        net.reconstruct(X, max_iter=2, batch_size=0)
+    with pytest.raises(ValueError, match=r"^Z must be 2-D, got an array of shape \(3,\)"):
+        net.decode(np.ones(3))
+    with pytest.raises(ValueError, match=r"^Z must have 3 features \(columns\), got 4"):
+        net.decode(np.ones((2, 4)))
+    with pytest.raises(ValueError, match="^n_components must be an integer >= 1, got 0"):
+        net.fit_amortiser(X, n_components=0)
+    with pytest.raises(ValueError, match="^batch_size must be an integer >= 1, got 0"):
+        net.fit_amortiser(X, n_components=2, max_iter=2, batch_size=0)
+
+
+def test_decode_and_transform_compute_in_the_models_dtype():
+    for backend in ("numpy", "numba"):
+        net, X = _net_b("float32", backend=backend, wide=True, n=5)
+        Z = np.random.default_rng(2).normal(size=(4, 3))  # float64, not float32-exact
+        got = net.decode(Z)
+        same = net.decode(Z.astype(np.float32))
+        want = _decode64(net, Z.astype(np.float32))
+        for m in net.modalities:
+            assert got[m].dtype == np.float32 and np.array_equal(got[m], same[m])
+            np.testing.assert_allclose(got[m], want[m], rtol=1e-4, atol=1e-5)
+        X32 = {m: a.astype(np.float32) for m, a in X.items()}
+        assert np.array_equal(net.transform(X, max_iter=6, tol=0),
+                              net.transform(X32, max_iter=6, tol=0))
+
+
+def test_reconstruct_and_infer_pass_every_setting_on():
+    net, X = _net_b()
+    present = ("visual",)
+    rec = net.reconstruct({"visual": X["visual"]}, tol=1e9, max_iter=9, batch_size=2)
+    assert np.all(net.n_iter_ == 1)  # the huge criterion, not "reference", stopped each row
+    Zo, it = oracle_infer(X, net.weights, net.latent_weights, RATES_C, [1e9] * 6, 9, present,
+                          init=INIT_B, leak=LEAK_B)
+    assert np.all(it == 1)
+    want = _decode64(net, Zo)
+    for m in net.modalities:
+        assert rel(rec[m], want[m]) < 1e-9
+    lin = net.reconstruct({"visual": X["visual"]}, linear=True, max_iter=4, tol=0)
+    Zo, _ = oracle_infer(X, net.weights, net.latent_weights, RATES_C, [0.0] * 6, 4, present,
+                         init=INIT_B, leak=LEAK_B)
+    want, bent = _decode64(net, Zo, linear=True), _decode64(net, Zo)
+    for m in net.modalities:
+        assert rel(lin[m], want[m]) < 1e-9
+        assert rel(bent[m], want[m]) > 1e-3  # the activations change these numbers
+    net.reconstruct(X, tol=0)
+    assert np.all(net.n_iter_ == 500)
+    assert np.all(net.infer(X, tol=0)["n_iter"] == 500)
+
+
+def test_energy_takes_causes_in_the_models_dtype_and_is_the_same_on_every_backend():
+    nets = {b: _net_b("float32", backend=b, wide=True, n=6)[0] for b in ("numba", "numpy")}
+    X = small_problem(6, n=6, wide=True)[0]
+    res = nets["numba"].infer(X, max_iter=8, tol=0)
+    rng = np.random.default_rng(4)  # float64 causes that float32 does not hold
+    c64 = {"causes": {m: [c + rng.uniform(0, 1e-3, c.shape) for c in cs]
+                      for m, cs in res["causes"].items()},
+           "latent": res["latent"] + rng.uniform(0, 1e-3, res["latent"].shape)}
+    c32 = {"causes": {m: [c.astype(np.float32) for c in cs] for m, cs in c64["causes"].items()},
+           "latent": c64["latent"].astype(np.float32)}
+    e = nets["numba"].energy(X, c64)
+    assert e == nets["numba"].energy(X, c32) == nets["numpy"].energy(X, c64)
+    assert e == pytest.approx(_energy64(nets["numba"], X, c32), rel=1e-5)
+    X32 = {m: a.astype(np.float32) for m, a in X.items()}
+    assert e == nets["numba"].energy(X32, c32)
+
+
+def test_fit_amortiser_passes_every_setting_on():
+    net, X = _net_b("float32", wide=True, n=70)  # 150 visual inputs, 70 samples: 64 < 69
+    both = [["visual", "tactile"]]
+    net.fit_amortiser(X, subsets=both, tol=0)
+    assert np.all(net.n_iter_ == 500)
+    assert net.amortiser_.bases["visual"].shape == (150, 64)
+    assert net.amortiser_.bases["tactile"].shape == (7, 7)
+    net.fit_amortiser(X, subsets=both, n_components=2, max_iter=3, tol=1e9)
+    assert np.all(net.n_iter_ == 1)
+    assert net.amortiser_.bases["visual"].shape == (150, 2)
+    first = net.amortiser_
+    X32 = {m: a.astype(np.float32) for m, a in X.items()}
+    net.fit_amortiser(X32, subsets=both, n_components=2, max_iter=3, tol=1e9)
+    for m in net.modalities:
+        assert np.array_equal(first.means[m], net.amortiser_.means[m])
+        assert np.array_equal(first.bases[m], net.amortiser_.bases[m])
+    for a, b in zip(first.maps["visual+tactile"], net.amortiser_.maps["visual+tactile"]):
+        assert np.array_equal(a, b)
+
+
+def test_the_default_batch_is_256_rows():
+    net, X = _net_b("float32", wide=True, n=257)  # 257 rows: one batch of 257 or two of 129
+    kw = {"max_iter": 20, "tol": 0}
+    Z = net.transform(X, batch_size=256, **kw)
+    assert np.array_equal(net.transform(X, **kw), Z)
+    assert np.array_equal(net.infer(X, **kw)["latent"], Z)
+    want = net.reconstruct(X, batch_size=256, **kw)
+    got = net.reconstruct(X, **kw)
+    for m in net.modalities:
+        assert np.array_equal(got[m], want[m])
+    amort = {"subsets": [["visual", "tactile"]], "n_components": 3, **kw}
+    first = net.fit_amortiser(X, batch_size=256, **amort).amortiser_
+    net.fit_amortiser(X, **amort)
+    for a, b in zip(first.maps["visual+tactile"], net.amortiser_.maps["visual+tactile"]):
+        assert np.array_equal(a, b)
