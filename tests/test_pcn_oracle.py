@@ -422,7 +422,7 @@ def test_decode_infer_and_fit_amortiser_refuse_bad_input_by_its_name():
 
 def test_decode_and_transform_compute_in_the_models_dtype():
     for backend in ("numpy", "numba"):
-        net, X = _net_b("float32", backend=backend, wide=True, n=5)
+        net, X = _net_b("float32", backend=backend, n=5)
         Z = np.random.default_rng(2).normal(size=(4, 3))  # float64, not float32-exact
         got = net.decode(Z)
         same = net.decode(Z.astype(np.float32))
@@ -478,13 +478,15 @@ def test_energy_takes_causes_in_the_models_dtype_and_is_the_same_on_every_backen
 def test_fit_amortiser_passes_every_setting_on():
     net, X = _net_b("float32", wide=True, n=70)  # 150 visual inputs, 70 samples: 64 < 69
     both = [["visual", "tactile"]]
-    net.fit_amortiser(X, subsets=both, tol=0)
-    assert np.all(net.n_iter_ == 500)
+    net.fit_amortiser(X, subsets=both, max_iter=1)
     assert net.amortiser_.bases["visual"].shape == (150, 64)
     assert net.amortiser_.bases["tactile"].shape == (7, 7)
+    net, X = _net_b("float32")
+    net.fit_amortiser(X, subsets=both, n_components=2, tol=0)
+    assert np.all(net.n_iter_ == 500)
     net.fit_amortiser(X, subsets=both, n_components=2, max_iter=3, tol=1e9)
     assert np.all(net.n_iter_ == 1)
-    assert net.amortiser_.bases["visual"].shape == (150, 2)
+    assert net.amortiser_.bases["visual"].shape == (12, 2)
     first = net.amortiser_
     X32 = {m: a.astype(np.float32) for m, a in X.items()}
     net.fit_amortiser(X32, subsets=both, n_components=2, max_iter=3, tol=1e9)
@@ -496,8 +498,8 @@ def test_fit_amortiser_passes_every_setting_on():
 
 
 def test_the_default_batch_is_256_rows():
-    net, X = _net_b("float32", wide=True, n=257)  # 257 rows: one batch of 257 or two of 129
-    kw = {"max_iter": 20, "tol": 0}
+    net, X = _net_b("float32", backend="numpy", n=257)  # 257 rows: one batch of 257 or two of 129
+    kw = {"max_iter": 60, "tol": 0}
     Z = net.transform(X, batch_size=256, **kw)
     assert np.array_equal(net.transform(X, **kw), Z)
     assert np.array_equal(net.infer(X, **kw)["latent"], Z)
