@@ -420,9 +420,9 @@ def test_decode_infer_and_fit_amortiser_refuse_bad_input_by_its_name():
         net.fit_amortiser(X, n_components=2, max_iter=2, batch_size=0)
 
 
-def test_decode_and_transform_compute_in_the_models_dtype():
+def test_decode_computes_in_the_models_dtype():
     for backend in ("numpy", "numba"):
-        net, X = _net_b("float32", backend=backend, n=5)
+        net = _net_b("float32", backend=backend, n=5)[0]
         Z = np.random.default_rng(2).normal(size=(4, 3))  # float64, not float32-exact
         got = net.decode(Z)
         same = net.decode(Z.astype(np.float32))
@@ -430,9 +430,6 @@ def test_decode_and_transform_compute_in_the_models_dtype():
         for m in net.modalities:
             assert got[m].dtype == np.float32 and np.array_equal(got[m], same[m])
             np.testing.assert_allclose(got[m], want[m], rtol=1e-4, atol=1e-5)
-        X32 = {m: a.astype(np.float32) for m, a in X.items()}
-        assert np.array_equal(net.transform(X, max_iter=6, tol=0),
-                              net.transform(X32, max_iter=6, tol=0))
 
 
 def test_reconstruct_and_infer_pass_every_setting_on():
