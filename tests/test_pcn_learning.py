@@ -138,3 +138,124 @@ def test_decode_is_the_same_with_any_thread_count_and_matches_numpy(trained):
     for m in ref:
         assert outs[0][m].dtype == ref[m].dtype == np.float32
         np.testing.assert_allclose(outs[0][m], ref[m], rtol=1e-4, atol=1e-5)
+
+
+# --- mutation survivors: the training loop (MultiPredNet.fit, _fit_epochs, _record_epoch, _snapshot)
+# A float64 model whose settings no default shares (a rate per modality and for the latent
+# layer, leak 0.35, cause_init 0.23) on 7 samples in minibatches of 3, 3 and 1.
+LOOP_MODS = {"visual": [5, 4], "tactile": [4, 3]}
+LOOP_C = {"visual": 0.02, "tactile": 0.05, "latent": 0.03}
+LOOP_W = {"visual": 0.01, "tactile": 0.02, "latent": 0.015}
+LOOP_LEAK, LOOP_INIT = 0.35, 0.23
+
+
+def _loop_data(n=7, seed=4):
+    rng = np.random.default_rng(seed)
+    return {"visual": rng.uniform(0, 1, (n, 6)), "tactile": rng.uniform(0, 1, (n, 5))}
+
+
+def _loop_net(**kw):
+    args = {"latent": 2, "cause_lr": LOOP_C, "weight_lr": LOOP_W, "cause_init": LOOP_INIT,
+            "leak": LOOP_LEAK, "dtype": "float64", "seed": 6}
+    return MultiPredNet(LOOP_MODS, **{**args, **kw})
+
+
+def _weights_of(net):
+    return ({m: [w.copy() for w in ws] for m, ws in net.weights.items()},
+            {m: w.copy() for m, w in net.latent_weights.items()})
+
+
+def _loop_oracle(X, W, Wz, epochs, batch, steps, C=None, Z=None):
+    """The training loop in float64, minibatches in sample order (no shuffle).
+
+    Per modality, error k compares target ``T_k`` (the input, then each layer's causes) with
+    ``f(S_k @ M_k)`` (``S``: each layer's causes, then the latent causes; ``M``: the layers'
+    weights, then the latent weights). Returns the weights, the training causes and, per epoch,
+    the summed squared errors of every error k (measured before each weight update).
+    """
+    W = {m: [w.copy() for w in ws] for m, ws in W.items()}
+    Wz = {m: w.copy() for m, w in Wz.items()}
+    n = len(next(iter(X.values())))
+    if C is None:
+        C = {m: [np.full((n, w.shape[0]), LOOP_INIT) for w in ws] for m, ws in W.items()}
+        Z = np.full((n, next(iter(Wz.values())).shape[0]), LOOP_INIT)
+    C = {m: [c.copy() for c in cs] for m, cs in C.items()}
+    Z = Z.copy()
+    sums = []
+
+    def errors(x, c, z):
+        out = {}
+        for m in W:
+            T = [x[m]] + c[m]
+            S = c[m] + [z]
+            M = W[m] + [Wz[m]]
+            out[m] = []
+            for t, s, w in zip(T, S, M):
+                a = s @ w
+                out[m].append((t - np.where(a > 0, a, LOOP_LEAK * a),
+                               np.where(a > 0, 1.0, LOOP_LEAK)))
+        return out
+
+    for _ in range(epochs):
+        epoch = {m: np.zeros(len(W[m]) + 1) for m in W}
+        for b0 in range(0, n, batch):
+            rows = np.arange(b0, min(n, b0 + batch))
+            x = {m: X[m][rows] for m in X}
+            c = {m: [cs[rows] for cs in C[m]] for m in W}
+            z = Z[rows]
+            for _ in range(steps):
+                e = errors(x, c, z)
+                gz = 0.0
+                for m in W:
+                    L = len(W[m])
+                    M = W[m] + [Wz[m]]
+                    g = [-2 * (e[m][k][0] * e[m][k][1]) @ M[k].T + 2 * e[m][k + 1][0]
+                         for k in range(L)]
+                    gz = gz - 2 * (e[m][L][0] * e[m][L][1]) @ Wz[m].T
+                    c[m] = [cl - LOOP_C[m] * gl for cl, gl in zip(c[m], g)]
+                z = z - LOOP_C["latent"] * gz
+            e = errors(x, c, z)
+            for m in W:
+                S = c[m] + [z]
+                for k, (err, slope) in enumerate(e[m]):
+                    epoch[m][k] += np.sum(err ** 2)
+                    G = -2 * S[k].T @ (err * slope)
+                    if k < len(W[m]):
+                        W[m][k] = W[m][k] - LOOP_W[m] * G
+                    else:
+                        Wz[m] = Wz[m] - LOOP_W["latent"] * G
+                for cs, cl in zip(C[m], c[m]):
+                    cs[rows] = cl
+            Z[rows] = z
+        sums.append(epoch)
+    return W, Wz, C, Z, sums
+
+
+def _close(a, b):
+    return np.max(np.abs(a - b)) <= 1e-9 * max(np.max(np.abs(b)), 1e-300)
+
+
+def test_history_holds_each_epochs_energy_and_per_layer_mse_against_an_oracle():
+    X = _loop_data()
+    net = _loop_net()
+    net.initialize({m: a.shape[1] for m, a in X.items()})
+    W0, Wz0 = _weights_of(net)
+    net.fit(X, epochs=2, batch_size=3, inference_steps=4, shuffle=False, progress=False)
+    W, Wz, C, Z, sums = _loop_oracle(X, W0, Wz0, epochs=2, batch=3, steps=4)
+    for m in LOOP_MODS:  # the training itself follows the oracle
+        assert all(_close(a, b) for a, b in zip(net.weights[m], W[m]))
+        assert _close(net.latent_weights[m], Wz[m])
+    widths = {"visual": [6, 5, 4], "tactile": [5, 4, 3]}  # input, layer 0's causes, top
+    assert [h["epoch"] for h in net.history_] == [1, 2]
+    for h, s in zip(net.history_, sums):
+        assert set(h) == {"epoch", "energy", "mse"} and list(h["mse"]) == list(LOOP_MODS)
+        energy = sum(s[m].sum() for m in LOOP_MODS) / 7
+        assert abs(h["energy"] - energy) <= 1e-9 * energy
+        for m in LOOP_MODS:
+            mse = s[m] / (7 * np.array(widths[m]))
+            assert len(h["mse"][m]) == 3 and _close(np.array(h["mse"][m]), mse)
+            assert all(type(v) is float for v in h["mse"][m])
+    assert type(net.history_[0]["energy"]) is float
+    # every error contributes, and the numbers of the two epochs differ
+    assert all(np.all(s[m] > 0) for s in sums for m in LOOP_MODS)
+    assert net.history_[0]["energy"] != net.history_[1]["energy"]
