@@ -259,3 +259,43 @@ def test_history_holds_each_epochs_energy_and_per_layer_mse_against_an_oracle():
     # every error contributes, and the numbers of the two epochs differ
     assert all(np.all(s[m] > 0) for s in sums for m in LOOP_MODS)
     assert net.history_[0]["energy"] != net.history_[1]["energy"]
+
+
+def test_training_causes_restart_when_asked_or_when_the_sample_count_changes(caplog):
+    import logging
+
+    X = _loop_data()
+    net = _loop_net()
+    kw = {"batch_size": 3, "inference_steps": 3, "shuffle": False, "progress": False}
+    net.fit(X, epochs=2, **kw)
+    with caplog.at_level(logging.INFO, logger="multipred.pcn.model"):
+        # same samples, continued: the causes carry on from where the last fit left them
+        W0, Wz0 = _weights_of(net)
+        C0 = {m: [c.copy() for c in cs] for m, cs in net._train.c.items()}
+        Z0 = net._train.z.copy()
+        assert not np.allclose(Z0, LOOP_INIT)
+        net.fit(X, epochs=1, **kw)
+        W, Wz, C, Z, _ = _loop_oracle(X, W0, Wz0, 1, 3, 3, C0, Z0)
+        assert _close(net._train.z, Z)
+        for m in LOOP_MODS:
+            assert all(_close(a, b) for a, b in zip(net._train.c[m], C[m]))
+        # asked to restart: every cause starts again at cause_init, the weights carry on
+        W0, Wz0 = _weights_of(net)
+        net.fit(X, epochs=1, reset_causes=True, **kw)
+        W, Wz, C, Z, _ = _loop_oracle(X, W0, Wz0, 1, 3, 3)
+        assert _close(net._train.z, Z)
+        for m in LOOP_MODS:
+            assert all(_close(a, b) for a, b in zip(net._train.c[m], C[m]))
+            assert _close(net.latent_weights[m], Wz[m])
+        assert not caplog.records  # a restart that was asked for is not reported
+        # fewer samples: the causes restart at cause_init, and the log says why
+        X5 = {m: a[:5] for m, a in X.items()}
+        W0, Wz0 = _weights_of(net)
+        net.fit(X5, epochs=1, **kw)
+        W, Wz, C, Z, _ = _loop_oracle(X5, W0, Wz0, 1, 3, 3)
+        assert net._train.z.shape == (5, 2) and _close(net._train.z, Z)
+        for m in LOOP_MODS:
+            assert all(_close(a, b) for a, b in zip(net.weights[m], W[m]))
+    assert [r.getMessage() for r in caplog.records] == [
+        "fit: 5 samples instead of 7; training causes restart at 0.23"]
+    assert caplog.records[0].levelno == logging.INFO
