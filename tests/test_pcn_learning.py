@@ -299,3 +299,23 @@ def test_training_causes_restart_when_asked_or_when_the_sample_count_changes(cap
     assert [r.getMessage() for r in caplog.records] == [
         "fit: 5 samples instead of 7; training causes restart at 0.23"]
     assert caplog.records[0].levelno == logging.INFO
+
+
+def test_fit_defaults_are_the_documented_ones():
+    """Minibatches of 10 with 20 inference steps, reshuffled every epoch, for 200 epochs: on 11
+    samples each of the first three changes the result (10 + 1 rows, not 11; a fresh order)."""
+    X = {m: a[:, :3] for m, a in _loop_data(n=11).items()}
+    mods = {"visual": [2], "tactile": [2]}
+
+    def net():
+        return MultiPredNet(mods, latent=2, cause_lr=LOOP_C, weight_lr=LOOP_W, seed=2,
+                            dtype="float64")
+
+    by_default = net().fit(X, epochs=1)
+    spelled = net().fit(X, epochs=1, batch_size=10, inference_steps=20, shuffle=True,
+                        progress=False)
+    assert by_default.history_ == spelled.history_
+    assert np.array_equal(by_default._train.z, spelled._train.z)
+    for m in mods:
+        assert np.array_equal(by_default.latent_weights[m], spelled.latent_weights[m])
+    assert len(net().fit({m: a[:1] for m, a in X.items()}).history_) == 200
