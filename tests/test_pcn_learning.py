@@ -319,3 +319,39 @@ def test_fit_defaults_are_the_documented_ones():
     for m in mods:
         assert np.array_equal(by_default.latent_weights[m], spelled.latent_weights[m])
     assert len(net().fit({m: a[:1] for m, a in X.items()}).history_) == 200
+
+
+def test_fit_refuses_bad_counts_and_incomplete_data_by_their_names():
+    X = _loop_data(n=3)
+    for kw in ("epochs", "batch_size", "inference_steps"):
+        for bad in (0, 2.0):
+            with pytest.raises(ValueError, match=f"^{kw} must be an integer >= 1, got {bad}"):
+                _loop_net().fit(X, progress=False, **{kw: bad})
+    fresh, fitted = _loop_net(), _loop_net().fit(X, epochs=1, progress=False)
+    for net in (fresh, fitted):  # a new model refuses like a fitted one: by the argument
+        with pytest.raises(ValueError, match=r"^data is missing modality\(ies\) \['tactile'\]"):
+            net.fit({"visual": X["visual"]}, epochs=1, progress=False)
+        with pytest.raises(ValueError, match=r"^data has unknown modality name\(s\) \['audio'\]"):
+            net.fit({**X, "audio": X["visual"]}, epochs=1, progress=False)
+    assert not fresh.is_initialized and len(fitted.history_) == 1
+
+
+def test_fit_computes_in_the_models_dtype_whatever_the_datas():
+    """float64 data for a float32 model trains exactly as the same data cast to float32, on a
+    new model and when training continues."""
+    X64 = _loop_data()
+    X32 = {m: a.astype(np.float32) for m, a in X64.items()}
+    runs = []
+    for X in (X64, X32):
+        net = _loop_net(dtype="float32")
+        net.fit(X, epochs=1, batch_size=3, inference_steps=3, progress=False)
+        first = _weights_of(net)
+        net.fit(X, epochs=1, batch_size=3, inference_steps=3, progress=False)
+        runs.append((first, _weights_of(net), net._train.z.copy()))
+    (a_first, a_then, a_z), (b_first, b_then, b_z) = runs
+    assert a_z.dtype == np.float32 and np.array_equal(a_z, b_z)
+    for a, b in ((a_first, b_first), (a_then, b_then)):
+        for m in LOOP_MODS:
+            assert np.array_equal(a[1][m], b[1][m])
+            assert all(np.array_equal(u, v) and u.dtype == np.float32
+                       for u, v in zip(a[0][m], b[0][m]))
