@@ -355,3 +355,17 @@ def test_fit_computes_in_the_models_dtype_whatever_the_datas():
             assert np.array_equal(a[1][m], b[1][m])
             assert all(np.array_equal(u, v) and u.dtype == np.float32
                        for u, v in zip(a[0][m], b[0][m]))
+
+
+def test_the_progress_bar_names_the_fit_counts_epochs_and_shows_the_energy(monkeypatch,
+                                                                           capsys):
+    monkeypatch.delenv("MULTIPRED_NO_PROGRESS", raising=False)
+    X = _loop_data(n=3)
+    net = _loop_net().fit(X, epochs=2, inference_steps=2)  # progress by default
+    err = capsys.readouterr().err
+    assert err.count("MultiPredNet fit: ") >= 2 and "/2 [" in err
+    assert "epoch/s" in err or "s/epoch" in err  # the rate, counted in epochs
+    for h in net.history_:  # the postfix after every epoch
+        assert f"energy={h['energy']:.4g}" in err
+    _loop_net().fit(X, epochs=2, inference_steps=2, progress=False)
+    assert capsys.readouterr().err == ""
