@@ -369,3 +369,60 @@ def test_the_progress_bar_names_the_fit_counts_epochs_and_shows_the_energy(monke
         assert f"energy={h['energy']:.4g}" in err
     _loop_net().fit(X, epochs=2, inference_steps=2, progress=False)
     assert capsys.readouterr().err == ""
+
+
+def test_fit_runs_on_the_models_thread_count(monkeypatch):
+    import numba
+
+    from multipred.pcn.engine import Engine
+
+    seen = []
+    original = Engine.train_minibatch
+
+    def counting(self, *args):
+        seen.append(numba.get_num_threads())
+        return original(self, *args)
+
+    monkeypatch.setattr(Engine, "train_minibatch", counting)
+    before = numba.get_num_threads()
+    _loop_net(n_threads=1).fit(_loop_data(n=3), epochs=1, inference_steps=1, progress=False)
+    # (without the JIT there are no threads to set; on one core 1 is also the default)
+    assert seen == [before if numba.config.DISABLE_JIT else 1]
+    assert numba.get_num_threads() == before
+    if numba.config.NUMBA_NUM_THREADS > 1 and not numba.config.DISABLE_JIT:
+        assert before > 1  # the machine's setting stays outside the fit
+
+
+def test_diverging_training_raises_without_numpy_warnings():
+    import warnings
+
+    from multipred.pcn import TrainingDivergedError
+
+    X = _loop_data(n=6)
+    for backend in ("numba", "numpy"):  # the products overflow, then give inf - inf
+        net = _loop_net(cause_lr=100.0, backend=backend)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            with pytest.raises(TrainingDivergedError, match=r"^training diverged in epoch 1: "
+                               r"the energy of modality 'visual' \(layer 0\)"):
+                net.fit(X, epochs=2, batch_size=3, inference_steps=30, progress=False)
+        assert net.history_ == []
+
+
+def test_weights_that_overflow_in_an_epochs_last_update_undo_the_epoch():
+    """One minibatch per epoch: its errors are finite, the weight update is not; the model
+    goes back to its state before the epoch (weights, training causes, history)."""
+    from multipred.pcn import TrainingDivergedError
+
+    X = _loop_data()
+    net = _loop_net(weight_lr={**LOOP_W, "visual": 1e308})
+    net.initialize({m: a.shape[1] for m, a in X.items()})
+    W0, Wz0 = _weights_of(net)
+    with pytest.raises(TrainingDivergedError, match=r"^training diverged in epoch 1: the "
+                       r"energy of modality 'visual' \(weights of layer 0\) became non-finite; "
+                       r"lower cause_lr\['visual'\] \(now 0.02\) or weight_lr\['visual'\]"):
+        net.fit(X, epochs=1, batch_size=7, inference_steps=2, progress=False)
+    assert net.history_ == [] and np.all(net._train.z == LOOP_INIT)
+    for m in LOOP_MODS:
+        assert all(np.array_equal(a, b) for a, b in zip(net.weights[m], W0[m]))
+        assert np.array_equal(net.latent_weights[m], Wz0[m])
