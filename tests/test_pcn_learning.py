@@ -242,8 +242,10 @@ def test_history_holds_each_epochs_energy_and_per_layer_mse_against_an_oracle():
     W0, Wz0 = _weights_of(net)
     net.fit(X, epochs=2, batch_size=3, inference_steps=4, shuffle=False, progress=False)
     W, Wz, C, Z, sums = _loop_oracle(X, W0, Wz0, epochs=2, batch=3, steps=4)
-    for m in LOOP_MODS:  # the training itself follows the oracle
+    assert _close(net._train.z, Z)  # the training itself follows the oracle
+    for m in LOOP_MODS:
         assert all(_close(a, b) for a, b in zip(net.weights[m], W[m]))
+        assert all(_close(a, b) for a, b in zip(net._train.c[m], C[m]))
         assert _close(net.latent_weights[m], Wz[m])
     widths = {"visual": [6, 5, 4], "tactile": [5, 4, 3]}  # input, layer 0's causes, top
     assert [h["epoch"] for h in net.history_] == [1, 2]
