@@ -138,3 +138,293 @@ def test_decode_is_the_same_with_any_thread_count_and_matches_numpy(trained):
     for m in ref:
         assert outs[0][m].dtype == ref[m].dtype == np.float32
         np.testing.assert_allclose(outs[0][m], ref[m], rtol=1e-4, atol=1e-5)
+
+
+# --- mutation survivors: the training loop (MultiPredNet.fit, _fit_epochs, _record_epoch, _snapshot)
+# A float64 model whose settings no default shares (a rate per modality and for the latent
+# layer, leak 0.35, cause_init 0.23) on 7 samples in minibatches of 3, 3 and 1.
+LOOP_MODS = {"visual": [5, 4], "tactile": [4, 3]}
+LOOP_C = {"visual": 0.02, "tactile": 0.05, "latent": 0.03}
+LOOP_W = {"visual": 0.01, "tactile": 0.02, "latent": 0.015}
+LOOP_LEAK, LOOP_INIT = 0.35, 0.23
+
+
+def _loop_data(n=7, seed=4):
+    rng = np.random.default_rng(seed)
+    return {"visual": rng.uniform(0, 1, (n, 6)), "tactile": rng.uniform(0, 1, (n, 5))}
+
+
+def _loop_net(**kw):
+    args = {"latent": 2, "cause_lr": LOOP_C, "weight_lr": LOOP_W, "cause_init": LOOP_INIT,
+            "leak": LOOP_LEAK, "dtype": "float64", "seed": 6}
+    return MultiPredNet(LOOP_MODS, **{**args, **kw})
+
+
+def _weights_of(net):
+    return ({m: [w.copy() for w in ws] for m, ws in net.weights.items()},
+            {m: w.copy() for m, w in net.latent_weights.items()})
+
+
+def _loop_oracle(X, W, Wz, epochs, batch, steps, C=None, Z=None):
+    """The training loop in float64, minibatches in sample order (no shuffle).
+
+    Per modality, error k compares target ``T_k`` (the input, then each layer's causes) with
+    ``f(S_k @ M_k)`` (``S``: each layer's causes, then the latent causes; ``M``: the layers'
+    weights, then the latent weights). Returns the weights, the training causes and, per epoch,
+    the summed squared errors of every error k (measured before each weight update).
+    """
+    W = {m: [w.copy() for w in ws] for m, ws in W.items()}
+    Wz = {m: w.copy() for m, w in Wz.items()}
+    n = len(next(iter(X.values())))
+    if C is None:
+        C = {m: [np.full((n, w.shape[0]), LOOP_INIT) for w in ws] for m, ws in W.items()}
+        Z = np.full((n, next(iter(Wz.values())).shape[0]), LOOP_INIT)
+    C = {m: [c.copy() for c in cs] for m, cs in C.items()}
+    Z = Z.copy()
+    sums = []
+
+    def errors(x, c, z):
+        out = {}
+        for m in W:
+            T = [x[m]] + c[m]
+            S = c[m] + [z]
+            M = W[m] + [Wz[m]]
+            out[m] = []
+            for t, s, w in zip(T, S, M):
+                a = s @ w
+                out[m].append((t - np.where(a > 0, a, LOOP_LEAK * a),
+                               np.where(a > 0, 1.0, LOOP_LEAK)))
+        return out
+
+    for _ in range(epochs):
+        epoch = {m: np.zeros(len(W[m]) + 1) for m in W}
+        for b0 in range(0, n, batch):
+            rows = np.arange(b0, min(n, b0 + batch))
+            x = {m: X[m][rows] for m in X}
+            c = {m: [cs[rows] for cs in C[m]] for m in W}
+            z = Z[rows]
+            for _ in range(steps):
+                e = errors(x, c, z)
+                gz = 0.0
+                for m in W:
+                    L = len(W[m])
+                    M = W[m] + [Wz[m]]
+                    g = [-2 * (e[m][k][0] * e[m][k][1]) @ M[k].T + 2 * e[m][k + 1][0]
+                         for k in range(L)]
+                    gz = gz - 2 * (e[m][L][0] * e[m][L][1]) @ Wz[m].T
+                    c[m] = [cl - LOOP_C[m] * gl for cl, gl in zip(c[m], g)]
+                z = z - LOOP_C["latent"] * gz
+            e = errors(x, c, z)
+            for m in W:
+                S = c[m] + [z]
+                for k, (err, slope) in enumerate(e[m]):
+                    epoch[m][k] += np.sum(err ** 2)
+                    G = -2 * S[k].T @ (err * slope)
+                    if k < len(W[m]):
+                        W[m][k] = W[m][k] - LOOP_W[m] * G
+                    else:
+                        Wz[m] = Wz[m] - LOOP_W["latent"] * G
+                for cs, cl in zip(C[m], c[m]):
+                    cs[rows] = cl
+            Z[rows] = z
+        sums.append(epoch)
+    return W, Wz, C, Z, sums
+
+
+def _close(a, b):
+    return np.max(np.abs(a - b)) <= 1e-9 * max(np.max(np.abs(b)), 1e-300)
+
+
+def test_history_holds_each_epochs_energy_and_per_layer_mse_against_an_oracle():
+    X = _loop_data()
+    net = _loop_net()
+    net.initialize({m: a.shape[1] for m, a in X.items()})
+    W0, Wz0 = _weights_of(net)
+    net.fit(X, epochs=2, batch_size=3, inference_steps=4, shuffle=False, progress=False)
+    W, Wz, C, Z, sums = _loop_oracle(X, W0, Wz0, epochs=2, batch=3, steps=4)
+    assert _close(net._train.z, Z)  # the training itself follows the oracle
+    for m in LOOP_MODS:
+        assert all(_close(a, b) for a, b in zip(net.weights[m], W[m]))
+        assert all(_close(a, b) for a, b in zip(net._train.c[m], C[m]))
+        assert _close(net.latent_weights[m], Wz[m])
+    widths = {"visual": [6, 5, 4], "tactile": [5, 4, 3]}  # input, layer 0's causes, top
+    assert [h["epoch"] for h in net.history_] == [1, 2]
+    for h, s in zip(net.history_, sums):
+        assert set(h) == {"epoch", "energy", "mse"} and list(h["mse"]) == list(LOOP_MODS)
+        energy = sum(s[m].sum() for m in LOOP_MODS) / 7
+        assert abs(h["energy"] - energy) <= 1e-9 * energy
+        for m in LOOP_MODS:
+            mse = s[m] / (7 * np.array(widths[m]))
+            assert len(h["mse"][m]) == 3 and _close(np.array(h["mse"][m]), mse)
+            assert all(type(v) is float for v in h["mse"][m])
+    assert type(net.history_[0]["energy"]) is float
+    # every error contributes, and the numbers of the two epochs differ
+    assert all(np.all(s[m] > 0) for s in sums for m in LOOP_MODS)
+    assert net.history_[0]["energy"] != net.history_[1]["energy"]
+
+
+def test_training_causes_restart_when_asked_or_when_the_sample_count_changes(caplog):
+    import logging
+
+    X = _loop_data()
+    net = _loop_net()
+    kw = {"batch_size": 3, "inference_steps": 3, "shuffle": False, "progress": False}
+    net.fit(X, epochs=2, **kw)
+    with caplog.at_level(logging.INFO, logger="multipred.pcn.model"):
+        # same samples, continued: the causes carry on from where the last fit left them
+        W0, Wz0 = _weights_of(net)
+        C0 = {m: [c.copy() for c in cs] for m, cs in net._train.c.items()}
+        Z0 = net._train.z.copy()
+        assert not np.allclose(Z0, LOOP_INIT)
+        net.fit(X, epochs=1, **kw)
+        W, Wz, C, Z, _ = _loop_oracle(X, W0, Wz0, 1, 3, 3, C0, Z0)
+        assert _close(net._train.z, Z)
+        for m in LOOP_MODS:
+            assert all(_close(a, b) for a, b in zip(net._train.c[m], C[m]))
+        # asked to restart: every cause starts again at cause_init, the weights carry on
+        W0, Wz0 = _weights_of(net)
+        net.fit(X, epochs=1, reset_causes=True, **kw)
+        W, Wz, C, Z, _ = _loop_oracle(X, W0, Wz0, 1, 3, 3)
+        assert _close(net._train.z, Z)
+        for m in LOOP_MODS:
+            assert all(_close(a, b) for a, b in zip(net._train.c[m], C[m]))
+            assert _close(net.latent_weights[m], Wz[m])
+        assert not caplog.records  # a restart that was asked for is not reported
+        # fewer samples: the causes restart at cause_init, and the log says why
+        X5 = {m: a[:5] for m, a in X.items()}
+        W0, Wz0 = _weights_of(net)
+        net.fit(X5, epochs=1, **kw)
+        W, Wz, C, Z, _ = _loop_oracle(X5, W0, Wz0, 1, 3, 3)
+        assert net._train.z.shape == (5, 2) and _close(net._train.z, Z)
+        for m in LOOP_MODS:
+            assert all(_close(a, b) for a, b in zip(net.weights[m], W[m]))
+    assert [r.getMessage() for r in caplog.records] == [
+        "fit: 5 samples instead of 7; training causes restart at 0.23"]
+    assert caplog.records[0].levelno == logging.INFO
+
+
+def test_fit_defaults_are_the_documented_ones():
+    """Minibatches of 10 with 20 inference steps, reshuffled every epoch, for 200 epochs: on 11
+    samples each of the first three changes the result (10 + 1 rows, not 11; a fresh order)."""
+    X = {m: a[:, :3] for m, a in _loop_data(n=11).items()}
+    mods = {"visual": [2], "tactile": [2]}
+
+    def net():
+        return MultiPredNet(mods, latent=2, cause_lr=LOOP_C, weight_lr=LOOP_W, seed=2,
+                            dtype="float64")
+
+    by_default = net().fit(X, epochs=1)
+    spelled = net().fit(X, epochs=1, batch_size=10, inference_steps=20, shuffle=True,
+                        progress=False)
+    assert by_default.history_ == spelled.history_
+    assert np.array_equal(by_default._train.z, spelled._train.z)
+    for m in mods:
+        assert np.array_equal(by_default.latent_weights[m], spelled.latent_weights[m])
+    assert len(net().fit({m: a[:1] for m, a in X.items()}).history_) == 200
+
+
+def test_fit_refuses_bad_counts_and_incomplete_data_by_their_names():
+    X = _loop_data(n=3)
+    for kw in ("epochs", "batch_size", "inference_steps"):
+        for bad in (0, 2.0):
+            with pytest.raises(ValueError, match=f"^{kw} must be an integer >= 1, got {bad}"):
+                _loop_net().fit(X, progress=False, **{kw: bad})
+    fresh, fitted = _loop_net(), _loop_net().fit(X, epochs=1, progress=False)
+    for net in (fresh, fitted):  # a new model refuses like a fitted one: by the argument
+        with pytest.raises(ValueError, match=r"^data is missing modality\(ies\) \['tactile'\]"):
+            net.fit({"visual": X["visual"]}, epochs=1, progress=False)
+        with pytest.raises(ValueError, match=r"^data has unknown modality name\(s\) \['audio'\]"):
+            net.fit({**X, "audio": X["visual"]}, epochs=1, progress=False)
+    assert not fresh.is_initialized and len(fitted.history_) == 1
+
+
+def test_fit_computes_in_the_models_dtype_whatever_the_datas():
+    """float64 data for a float32 model trains exactly as the same data cast to float32, on a
+    new model and when training continues."""
+    X64 = _loop_data()
+    X32 = {m: a.astype(np.float32) for m, a in X64.items()}
+    runs = []
+    for X in (X64, X32):
+        net = _loop_net(dtype="float32")
+        net.fit(X, epochs=1, batch_size=3, inference_steps=3, progress=False)
+        first = _weights_of(net)
+        net.fit(X, epochs=1, batch_size=3, inference_steps=3, progress=False)
+        runs.append((first, _weights_of(net), net._train.z.copy()))
+    (a_first, a_then, a_z), (b_first, b_then, b_z) = runs
+    assert a_z.dtype == np.float32 and np.array_equal(a_z, b_z)
+    for a, b in ((a_first, b_first), (a_then, b_then)):
+        for m in LOOP_MODS:
+            assert np.array_equal(a[1][m], b[1][m])
+            assert all(np.array_equal(u, v) and u.dtype == np.float32
+                       for u, v in zip(a[0][m], b[0][m]))
+
+
+def test_the_progress_bar_names_the_fit_counts_epochs_and_shows_the_energy(monkeypatch,
+                                                                           capsys):
+    monkeypatch.delenv("MULTIPRED_NO_PROGRESS", raising=False)
+    X = _loop_data(n=3)
+    net = _loop_net().fit(X, epochs=2, inference_steps=2)  # progress by default
+    err = capsys.readouterr().err
+    assert err.count("MultiPredNet fit: ") >= 2 and "/2 [" in err
+    assert "epoch/s" in err or "s/epoch" in err  # the rate, counted in epochs
+    for h in net.history_:  # the postfix after every epoch
+        assert f"energy={h['energy']:.4g}" in err
+    _loop_net().fit(X, epochs=2, inference_steps=2, progress=False)
+    assert capsys.readouterr().err == ""
+
+
+def test_fit_runs_on_the_models_thread_count(monkeypatch):
+    import numba
+
+    from multipred.pcn.engine import Engine
+
+    seen = []
+    original = Engine.train_minibatch
+
+    def counting(self, *args):
+        seen.append(numba.get_num_threads())
+        return original(self, *args)
+
+    monkeypatch.setattr(Engine, "train_minibatch", counting)
+    before = numba.get_num_threads()
+    _loop_net(n_threads=1).fit(_loop_data(n=3), epochs=1, inference_steps=1, progress=False)
+    # (without the JIT there are no threads to set; on one core 1 is also the default)
+    assert seen == [before if numba.config.DISABLE_JIT else 1]
+    assert numba.get_num_threads() == before
+    if numba.config.NUMBA_NUM_THREADS > 1 and not numba.config.DISABLE_JIT:
+        assert before > 1  # the machine's setting stays outside the fit
+
+
+def test_diverging_training_raises_without_numpy_warnings():
+    import warnings
+
+    from multipred.pcn import TrainingDivergedError
+
+    X = _loop_data(n=6)
+    for backend in ("numba", "numpy"):  # the products overflow, then give inf - inf
+        net = _loop_net(cause_lr=100.0, backend=backend)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            with pytest.raises(TrainingDivergedError, match=r"^training diverged in epoch 1: "
+                               r"the energy of modality 'visual' \(layer 0\)"):
+                net.fit(X, epochs=2, batch_size=3, inference_steps=30, progress=False)
+        assert net.history_ == []
+
+
+def test_weights_that_overflow_in_an_epochs_last_update_undo_the_epoch():
+    """One minibatch per epoch: its errors are finite, the weight update is not; the model
+    goes back to its state before the epoch (weights, training causes, history)."""
+    from multipred.pcn import TrainingDivergedError
+
+    X = _loop_data()
+    net = _loop_net(weight_lr={**LOOP_W, "visual": 1e308})
+    net.initialize({m: a.shape[1] for m, a in X.items()})
+    W0, Wz0 = _weights_of(net)
+    with pytest.raises(TrainingDivergedError, match=r"^training diverged in epoch 1: the "
+                       r"energy of modality 'visual' \(weights of layer 0\) became non-finite; "
+                       r"lower cause_lr\['visual'\] \(now 0.02\) or weight_lr\['visual'\]"):
+        net.fit(X, epochs=1, batch_size=7, inference_steps=2, progress=False)
+    assert net.history_ == [] and np.all(net._train.z == LOOP_INIT)
+    for m in LOOP_MODS:
+        assert all(np.array_equal(a, b) for a, b in zip(net.weights[m], W0[m]))
+        assert np.array_equal(net.latent_weights[m], Wz0[m])
