@@ -309,3 +309,9 @@ def test_symmetry_tolerance_is_relative_to_the_largest_magnitude_and_strict():
     C = np.zeros((3, 3))
     C[0, 1] = 0.5
     _common.check_symmetric(C, "C", rtol=0.5)  # a difference equal to the tolerance passes
+
+
+def test_a_row_whose_norm_is_the_tolerance_itself_is_refused():
+    Z = np.array([[1.0, 0.0], [1e-12, 0.0], [0.0, 1.0]])  # the norm 1e-12 is 1e-12 * max|Z|
+    with pytest.raises(ValueError, match=r"has 1 all-zero row\(s\) \(first at index 1\)"):
+        representation_distance(Z, metric="cosine")

@@ -298,3 +298,14 @@ def test_rowwise_result_settings_and_strict_significance():
     assert res.significant.sum() == 1  # p < alpha is strict
     with pytest.raises(ValueError, match=r"^n_boot must be an integer >= 0"):
         rsa(D, P, n_boot=-1)
+
+
+def test_rowwise_summary_carries_every_headline_number():
+    rng = np.random.default_rng(7)
+    D, P = squareform_rand(rng, 8), squareform_rand(rng, 8)
+    res = rsa(D, P, alpha=0.2, n_boot=50, ci_level=0.8, seed=3)
+    s = res.summary()
+    assert list(s) == ["method", "mean_rho", "fraction_significant", "alpha", "n_pairs",
+                       "rho_critical", "ci_low", "ci_high", "ci_level"]
+    assert all(s[k] == getattr(res, k) for k in s)
+    assert s["ci_low"] < s["mean_rho"] < s["ci_high"]
