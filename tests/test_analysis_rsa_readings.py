@@ -55,6 +55,7 @@ def test_three_readings_match_the_oracle(sets):
         w = stats.wilcoxon(r, alternative="greater").pvalue
         assert g["p_mean_rho"] == pytest.approx(w), key
     assert got["pooled"]["n_test"] == [9, 12, 7] and got["pooled_total_n"]["n_test"] == total
+    assert got["all_sets"]["n_test"] == total
     # a larger n makes the same rhos more significant
     assert got["pooled_total_n"]["fraction_significant"] > got["pooled"]["fraction_significant"]
 
@@ -68,6 +69,10 @@ def test_bad_input_is_refused(sets):
         rsa_readings([pair, (pair[0], pair[1][:5, :5])])
     with pytest.raises(ValueError, match="joint"):
         rsa_readings([pair, pair], joint=pair)
+    n2 = 2 * len(z)
+    for joint in ((np.eye(n2), pair[1]), (pair[0], np.eye(n2))):  # one of the two is wrong
+        with pytest.raises(ValueError, match=rf"^joint must be two \({n2}, {n2}\) matrices"):
+            rsa_readings([pair, pair], joint=joint)
     with pytest.raises(ValueError, match="alpha"):
         rsa_readings([pair], alpha=1.5)
     assert "all_sets" not in rsa_readings([pair])
