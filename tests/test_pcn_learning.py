@@ -138,3 +138,113 @@ def test_decode_is_the_same_with_any_thread_count_and_matches_numpy(trained):
     for m in ref:
         assert outs[0][m].dtype == ref[m].dtype == np.float32
         np.testing.assert_allclose(outs[0][m], ref[m], rtol=1e-4, atol=1e-5)
+
+
+# --- mutation survivors: construction, initialisation and the finiteness / divergence checks (MultiPredNet.__init__, initialize, get_params, _resolve_rates, _check_weights_finite, _check_finite, _diverged)
+SMALL_MODS = {"visual": [9, 5], "tactile": [6, 4]}
+SMALL_RATES_C = {"visual": 0.01, "tactile": 0.03, "latent": 0.02}
+SMALL_RATES_W = {"visual": 0.004, "tactile": 0.01, "latent": 0.005}
+
+
+def small_data(n=12, seed=0):
+    rng = np.random.default_rng(seed)
+    return {"visual": rng.uniform(0, 1, (n, 12)), "tactile": rng.uniform(0, 1, (n, 7))}
+
+
+def test_default_latent_size_and_the_authors_rates_with_a_third_modality():
+    from multipred.pcn.engine import Engine
+
+    net = MultiPredNet({"visual": [5], "tactile": [4], "whisker": [3]})
+    assert net.latent == 100 and net.get_params()["latent"] == 100
+    net.initialize({"visual": 8, "tactile": 6, "whisker": 2})
+    assert net.latent_weights["whisker"].shape == (100, 3)
+    # the authors' values; a modality they did not have gets the visual ones
+    cause = {"visual": 4e-4, "tactile": 4e-3, "whisker": 4e-4, "latent": 4e-4}
+    weight = {"visual": 1e-4, "tactile": 1e-3, "whisker": 1e-4, "latent": 1e-4}
+    params = net.get_params()
+    assert params["cause_lr"] == cause and params["weight_lr"] == weight
+    engine = Engine(net)  # the rates training runs at
+    assert engine.cause_lr == {k: np.float32(v) for k, v in cause.items()}
+    assert engine.weight_lr == {k: np.float32(v) for k, v in weight.items()}
+
+
+def test_constructor_refusals_name_their_argument():
+    cases = [
+        ({"latent": 0}, r"^latent must be an integer >= 1, got 0"),
+        ({"cause_lr": -1.0}, r"^cause_lr must be a finite number > 0"),
+        ({"weight_lr": -1.0}, r"^weight_lr must be a finite number > 0"),
+        ({"cause_lr": {**SMALL_RATES_C, "tactile": 0.0}}, r"^cause_lr\['tactile'\] must be"),
+        ({"weight_lr": {**SMALL_RATES_W, "latent": 0.0}}, r"^weight_lr\['latent'\] must be"),
+        ({"cause_lr": {"visual": 0.1}}, r"^cause_lr must give a rate for each of"),
+        ({"weight_lr": {"visual": 0.1}}, r"^weight_lr must give a rate for each of"),
+        ({"cause_init": True}, r"^cause_init must be a finite number, got True"),
+        ({"cause_init": "0.1"}, r"^cause_init must be a finite number, got '0.1'"),
+        ({"cause_init": float("inf")}, r"^cause_init must be a finite number, got inf"),
+    ]
+    for kw, match in cases:
+        with pytest.raises(ValueError, match=match):
+            MultiPredNet(SMALL_MODS, **{"latent": 3, **kw})
+    net = MultiPredNet(SMALL_MODS, latent=3)
+    with pytest.raises(ValueError, match=r"^input_dims must name exactly the modalities "
+                       r"\['visual', 'tactile'\]; unknown \['sonar'\], missing \[\]"):
+        net.initialize({"visual": 12, "tactile": 7, "sonar": 3})
+    assert not net.is_initialized
+
+
+def test_get_params_reports_an_integer_seed_only_and_keeps_the_arguments_as_given():
+    import json
+
+    net = MultiPredNet(SMALL_MODS, latent=3, cause_lr=SMALL_RATES_C, weight_lr=0.007,
+                       seed=np.int64(7))
+    params = net.get_params()
+    assert params["seed"] == 7 and type(params["seed"]) is int
+    assert params["cause_lr"] == SMALL_RATES_C
+    assert params["weight_lr"] == {"visual": 0.007, "tactile": 0.007, "latent": 0.007}
+    assert net.cause_lr == SMALL_RATES_C and net.weight_lr == 0.007  # the arguments as given
+    assert MultiPredNet(SMALL_MODS, random_state=5).get_params()["seed"] == 5
+    for seed in (None, np.random.default_rng(1)):
+        params = MultiPredNet(SMALL_MODS, latent=3, seed=seed).get_params()
+        assert params["seed"] is None
+        json.dumps(params)
+
+
+def glorot_oracle(seed, mods, latent, dims, dtype):
+    """Glorot-uniform draws in the documented order: modalities in order, layers input side
+    first, then one latent matrix per modality; drawn in float64, then cast."""
+    rng = np.random.default_rng(seed)
+
+    def draw(n, nb):
+        r = np.sqrt(6.0 / (n + nb))
+        return rng.uniform(-r, r, size=(n, nb)).astype(dtype)
+
+    W = {m: [draw(n, nb) for n, nb in zip(s, [dims[m]] + s[:-1])] for m, s in mods.items()}
+    Wz = {m: draw(latent, s[-1]) for m, s in mods.items()}
+    return W, Wz
+
+
+def assert_weights_equal(net, W, Wz, dtype):
+    for m in W:
+        assert len(net.weights[m]) == len(W[m])
+        for A, B in zip(net.weights[m], W[m]):
+            assert A.dtype == dtype and np.array_equal(A, B)
+        assert net.latent_weights[m].dtype == dtype
+        assert np.array_equal(net.latent_weights[m], Wz[m])
+
+
+def test_initialize_draws_glorot_weights_in_order_cast_and_restarted_by_an_integer_seed():
+    mods = {"visual": [9, 5, 3], "tactile": [6]}
+    dims = {"visual": 12, "tactile": 7}
+    W, Wz = glorot_oracle(7, mods, 4, dims, np.float32)
+    net = MultiPredNet(mods, latent=4, cause_lr=SMALL_RATES_C, weight_lr=SMALL_RATES_W, seed=7,
+                       backend="numpy")
+    assert_weights_equal(net.initialize(dims), W, Wz, np.float32)
+    net.fit(small_data(), epochs=1, inference_steps=2, progress=False)  # draws a shuffle
+    assert len(net.history_) == 1
+    net.initialize(dims)  # the integer seed restarts the generator: the same start
+    assert_weights_equal(net, W, Wz, np.float32)
+    assert net.history_ == [] and net.input_dims_ == dims
+    # a Generator is not restarted: the second start continues its stream
+    gen = MultiPredNet(mods, latent=4, seed=np.random.default_rng(7), dtype="float64")
+    W64, Wz64 = glorot_oracle(7, mods, 4, dims, np.float64)
+    assert_weights_equal(gen.initialize(dims), W64, Wz64, np.float64)
+    assert not np.array_equal(gen.initialize(dims).weights["visual"][0], W64["visual"][0])

@@ -99,7 +99,6 @@ class MultiPredNet:
             seed = random_state
         self.modalities = _check_modalities(modalities)
         self.latent = check_positive_int(latent, "latent")
-        self._sizes = self.modalities
         self.cause_lr = cause_lr
         self.weight_lr = weight_lr
         self._cause_lr = _resolve_rates(cause_lr, self.modalities, PAPER_CAUSE_LR,
