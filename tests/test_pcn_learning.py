@@ -248,3 +248,93 @@ def test_initialize_draws_glorot_weights_in_order_cast_and_restarted_by_an_integ
     W64, Wz64 = glorot_oracle(7, mods, 4, dims, np.float64)
     assert_weights_equal(gen.initialize(dims), W64, Wz64, np.float64)
     assert not np.array_equal(gen.initialize(dims).weights["visual"][0], W64["visual"][0])
+
+
+def small_net(**settings):
+    kw = {"latent": 3, "cause_lr": SMALL_RATES_C, "weight_lr": SMALL_RATES_W, "seed": 4,
+          "dtype": "float64", "backend": "numpy", **settings}
+    return MultiPredNet(SMALL_MODS, **kw)
+
+
+def assert_same_state(net, ref):
+    for m in SMALL_MODS:
+        for W, V in zip(net.weights[m], ref.weights[m]):
+            assert np.array_equal(W, V)
+        assert np.array_equal(net.latent_weights[m], ref.latent_weights[m])
+        for c, d in zip(net._train.c[m], ref._train.c[m]):
+            assert np.array_equal(c, d)
+    assert np.array_equal(net._train.z, ref._train.z)
+    assert net.history_ == ref.history_
+    assert net._rng.bit_generator.state == ref._rng.bit_generator.state
+
+
+def test_divergence_in_a_later_epoch_names_it_and_restores_the_model_before_it():
+    import warnings
+
+    from multipred.pcn.model import TrainingDivergedError
+
+    X = small_data()
+    fit = {"batch_size": 5, "inference_steps": 1, "progress": False}
+    net = small_net().fit(X, epochs=2, **fit)
+    ref = small_net().fit(X, epochs=2, **fit)
+    huge = {"visual": X["visual"], "tactile": X["tactile"] * 1e200}  # finite; its square is not
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(TrainingDivergedError) as err:
+            net.fit(huge, epochs=2, **fit)
+    assert str(err.value) == (
+        "training diverged in epoch 3: the energy of modality 'tactile' (layer 0) became "
+        "non-finite; lower cause_lr['tactile'] (now 0.03) or weight_lr['tactile'] (now 0.01). "
+        "The model was restored to its state before epoch 3.")
+    assert_same_state(net, ref)
+
+
+@pytest.mark.parametrize("settings, cause_init, message", [
+    # the weights of a module layer after the weight update (_check_weights_finite)
+    ({"weight_lr": {**SMALL_RATES_W, "tactile": 1e308}}, 10.0,
+     ("the energy of modality 'tactile' (weights of layer 0) became non-finite; lower "
+      "cause_lr['tactile'] (now 0.03) or weight_lr['tactile'] (now 1e+308)")),
+    # the latent weights after the weight update (_check_weights_finite)
+    ({"weight_lr": {**SMALL_RATES_W, "latent": 1e308}}, 10.0,
+     ("the latent -> 'visual' prediction error became non-finite; lower cause_lr['latent'] "
+      "(now 0.02), weight_lr['latent'] (now 1e+308) or cause_lr['visual'] (now 0.01)")),
+    # the latent -> top errors after inference, every module layer still finite (_check_finite)
+    ({"cause_lr": {**SMALL_RATES_C, "latent": 1e300}}, 0.1,
+     ("the latent -> 'visual' prediction error became non-finite; lower cause_lr['latent'] "
+      "(now 1e+300), weight_lr['latent'] (now 0.005) or cause_lr['visual'] (now 0.01)")),
+])
+def test_divergence_of_weights_and_latent_errors_names_its_rates(settings, cause_init, message):
+    import warnings
+
+    from multipred.pcn.model import TrainingDivergedError
+
+    X = small_data()
+    net = small_net(cause_init=cause_init, **settings)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(TrainingDivergedError) as err:
+            net.fit(X, epochs=2, batch_size=12, inference_steps=1, progress=False)
+    assert str(err.value) == (f"training diverged in epoch 1: {message}. "
+                              "The model was restored to its state before epoch 1.")
+    ref = small_net(cause_init=cause_init, **settings).initialize({"visual": 12, "tactile": 7})
+    ref._train = net._train  # checked against cause_init below
+    assert_same_state(net, ref)
+    assert np.all(net._train.z == cause_init)
+    assert all(np.all(c == cause_init) for m in SMALL_MODS for c in net._train.c[m])
+
+
+def test_finite_float32_weights_whose_float32_sum_overflows_are_not_divergence():
+    """Relu, causes starting at 0: nothing moves, so weights of 2e38 (finite in float32, their
+    float32 sum is not) stay as they are and every error is the input itself."""
+    X = small_data()
+    net = small_net(dtype="float32", activation="relu", cause_init=0.0)
+    net.initialize({"visual": 12, "tactile": 7})
+    net.weights["visual"][0][...] = 2e38
+    net.latent_weights["tactile"][...] = 2e38
+    before = [W.copy() for W in net.weights["visual"]] + [net.latent_weights["tactile"].copy()]
+    net.fit(X, epochs=1, batch_size=12, inference_steps=2, progress=False)
+    after = net.weights["visual"] + [net.latent_weights["tactile"]]
+    assert all(np.array_equal(W, V) for W, V in zip(after, before))
+    x32 = {m: a.astype(np.float32).astype(np.float64) for m, a in X.items()}
+    expect = sum(float(np.sum(a ** 2)) for a in x32.values()) / 12
+    assert net.history_[0]["energy"] == pytest.approx(expect, rel=1e-12)
