@@ -290,12 +290,13 @@ def test_divergence_in_a_later_epoch_names_it_and_restores_the_model_before_it()
 
 
 @pytest.mark.parametrize("settings, cause_init, message", [
-    # the weights of a module layer after the weight update (_check_weights_finite)
-    ({"weight_lr": {**SMALL_RATES_W, "tactile": 1e308}}, 10.0,
+    # the weights of a module layer after the weight update (_check_weights_finite); with relu,
+    # the columns whose units are off for every sample keep their finite weights
+    ({"weight_lr": {**SMALL_RATES_W, "tactile": 1e308}, "activation": "relu"}, 10.0,
      ("the energy of modality 'tactile' (weights of layer 0) became non-finite; lower "
       "cause_lr['tactile'] (now 0.03) or weight_lr['tactile'] (now 1e+308)")),
-    # the latent weights after the weight update (_check_weights_finite)
-    ({"weight_lr": {**SMALL_RATES_W, "latent": 1e308}}, 10.0,
+    # the latent weights after the weight update (_check_weights_finite), also only some
+    ({"weight_lr": {**SMALL_RATES_W, "latent": 1e308}, "activation": "relu"}, 10.0,
      ("the latent -> 'visual' prediction error became non-finite; lower cause_lr['latent'] "
       "(now 0.02), weight_lr['latent'] (now 1e+308) or cause_lr['visual'] (now 0.01)")),
     # the latent -> top errors after inference, every module layer still finite (_check_finite)
@@ -323,18 +324,23 @@ def test_divergence_of_weights_and_latent_errors_names_its_rates(settings, cause
     assert all(np.all(c == cause_init) for m in SMALL_MODS for c in net._train.c[m])
 
 
-def test_finite_float32_weights_whose_float32_sum_overflows_are_not_divergence():
-    """Relu, causes starting at 0: nothing moves, so weights of 2e38 (finite in float32, their
-    float32 sum is not) stay as they are and every error is the input itself."""
+@pytest.mark.parametrize("dtype, big", [("float32", 2e38), ("float64", 1e308)])
+def test_finite_weights_whose_sum_overflows_are_not_divergence(dtype, big):
+    """Relu, causes starting at 0: nothing moves, so finite weights whose sum is not finite
+    (in float32, or even in float64) stay as they are and every error is the input itself."""
+    import warnings
+
     X = small_data()
-    net = small_net(dtype="float32", activation="relu", cause_init=0.0)
+    net = small_net(dtype=dtype, activation="relu", cause_init=0.0)
     net.initialize({"visual": 12, "tactile": 7})
-    net.weights["visual"][0][...] = 2e38
-    net.latent_weights["tactile"][...] = 2e38
+    net.weights["visual"][0][...] = big
+    net.latent_weights["tactile"][...] = big
     before = [W.copy() for W in net.weights["visual"]] + [net.latent_weights["tactile"].copy()]
-    net.fit(X, epochs=1, batch_size=12, inference_steps=2, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        net.fit(X, epochs=1, batch_size=12, inference_steps=2, progress=False)
     after = net.weights["visual"] + [net.latent_weights["tactile"]]
     assert all(np.array_equal(W, V) for W, V in zip(after, before))
-    x32 = {m: a.astype(np.float32).astype(np.float64) for m, a in X.items()}
-    expect = sum(float(np.sum(a ** 2)) for a in x32.values()) / 12
+    xd = {m: a.astype(dtype).astype(np.float64) for m, a in X.items()}
+    expect = sum(float(np.sum(a ** 2)) for a in xd.values()) / 12
     assert net.history_[0]["energy"] == pytest.approx(expect, rel=1e-12)

@@ -387,14 +387,12 @@ class MultiPredNet:
                 self._diverged(snapshot, m, "latent")
 
     def _check_weights_finite(self, snapshot):
-        # a sum over infinite weights of both signs is NaN: that says enough, without a warning
-        with np.errstate(over="ignore", invalid="ignore"):
-            for m in self.modalities:
-                for i, W in enumerate(self.weights[m]):
-                    if not np.isfinite(W.sum(dtype=np.float64)):
-                        self._diverged(snapshot, m, f"weights of layer {i}")
-                if not np.isfinite(self.latent_weights[m].sum(dtype=np.float64)):
-                    self._diverged(snapshot, m, "latent")
+        for m in self.modalities:
+            for i, W in enumerate(self.weights[m]):
+                if not np.isfinite(W).all():
+                    self._diverged(snapshot, m, f"weights of layer {i}")
+            if not np.isfinite(self.latent_weights[m]).all():
+                self._diverged(snapshot, m, "latent")
 
     # ------------------------------------------------------------------ inference
     def _prepare(self, data, name="data"):
