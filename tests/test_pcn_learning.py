@@ -303,7 +303,7 @@ def test_divergence_in_a_later_epoch_names_it_and_restores_the_model_before_it()
     ({"cause_lr": {**SMALL_RATES_C, "latent": 1e300}}, 0.1,
      ("the latent -> 'visual' prediction error became non-finite; lower cause_lr['latent'] "
       "(now 1e+300), weight_lr['latent'] (now 0.005) or cause_lr['visual'] (now 0.01)")),
-])
+], ids=["module-weights", "latent-weights", "latent-errors"])
 def test_divergence_of_weights_and_latent_errors_names_its_rates(settings, cause_init, message):
     import warnings
 
