@@ -99,7 +99,6 @@ class MultiPredNet:
             seed = random_state
         self.modalities = _check_modalities(modalities)
         self.latent = check_positive_int(latent, "latent")
-        self._sizes = self.modalities
         self.cause_lr = cause_lr
         self.weight_lr = weight_lr
         self._cause_lr = _resolve_rates(cause_lr, self.modalities, PAPER_CAUSE_LR,
@@ -390,9 +389,9 @@ class MultiPredNet:
     def _check_weights_finite(self, snapshot):
         for m in self.modalities:
             for i, W in enumerate(self.weights[m]):
-                if not np.isfinite(W.sum(dtype=np.float64)):
+                if not np.isfinite(W).all():
                     self._diverged(snapshot, m, f"weights of layer {i}")
-            if not np.isfinite(self.latent_weights[m].sum(dtype=np.float64)):
+            if not np.isfinite(self.latent_weights[m]).all():
                 self._diverged(snapshot, m, "latent")
 
     # ------------------------------------------------------------------ inference
