@@ -221,3 +221,38 @@ def test_run_refuses_bad_arrays_by_their_names():
     # exactly wide enough: row i holds its distances to the i earlier samples
     np.testing.assert_array_equal(pre.run(D[:, :4], poses).cell,
                                   ViewCellMemory(0.1, "euclidean").run(X, poses).cell)
+
+
+def test_cosine_rows_are_not_centred_and_the_tolerance_is_relative_and_inclusive():
+    X = np.array([[1.0, 2.0, 4.0], [2.0, 1.0, 4.0], [1.0, 2.5, 4.0]])  # nonzero means
+    mem = ViewCellMemory(threshold=0.0, metric="cosine")
+    out = mem.run(X, np.zeros((3, 3)))
+    ref = representation_distance(X[1:], X[:1], metric="cosine", dtype=np.float64)[:, 0]
+    np.testing.assert_allclose(out.distance[1:], ref, rtol=1e-12)
+    for metric, row, ok in (("cosine", [1e-12, 0.0], False),  # the norm is the tolerance itself
+                            ("cosine", [1.5e-12, 0.0], True),  # below 1 the scale is 1
+                            ("correlation", [1e6, 1e6, 1e6 + 1e-7], False)):  # relative to 1e6
+        mem = ViewCellMemory(metric=metric)
+        if ok:
+            mem.observe(row, [0.0, 0.0, 0.0])
+        else:
+            what = "constant" if metric == "correlation" else "all-zero"
+            with pytest.raises(ValueError, match=rf"^sample 0 is {what}; its {metric} distance"):
+                mem.observe(row, [0.0, 0.0, 0.0])
+
+
+def test_observe_checks_each_input_by_name_and_keeps_float_poses():
+    mem = ViewCellMemory(metric="euclidean")
+    for args, match in ((([1.0, 2.0], [0.0, 0.0]), r"^pose \(sample 0\) must have 3 features"),
+                        (([1.0, 2.0], [[0.0, 0.0, 0.0]]), r"^pose \(sample 0\) must be 1-D"),
+                        (([[1.0, 2.0]], [0.0, 0.0, 0.0]), r"^x \(sample 0\) must be 1-D")):
+        with pytest.raises(ValueError, match=match):
+            mem.observe(*args)
+    for cell, match in (([[1.0, 2.0, 3.0]], "^pose_cell must be 1-D"),
+                        ([1.0, 2.0], "^pose_cell must have 3 features")):
+        with pytest.raises(ValueError, match=match):
+            mem.observe([1.0, 2.0], [0.0, 0.0, 0.0], pose_cell=cell)
+    ev = mem.observe([1, 2], [1, 2, 0], pose_cell=[3, 4, 5])
+    assert ev.pose.dtype == np.float64 and ev.cell_pose_cell.dtype == np.float64
+    ev = ViewCellMemory(metric="precomputed").observe([], [1, 2, 0])
+    assert ev.pose.dtype == np.float64
