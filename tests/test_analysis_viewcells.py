@@ -256,3 +256,25 @@ def test_observe_checks_each_input_by_name_and_keeps_float_poses():
     assert ev.pose.dtype == np.float64 and ev.cell_pose_cell.dtype == np.float64
     ev = ViewCellMemory(metric="precomputed").observe([], [1, 2, 0])
     assert ev.pose.dtype == np.float64
+
+
+def test_memory_defaults_settings_by_name_and_every_field_of_an_event():
+    mem = ViewCellMemory()
+    assert (mem.threshold, mem.metric, mem.pose_threshold, mem.rot_scale, mem.trans_scale) == \
+        (0.3, "correlation", 0.2, 0.3, 1.0)
+    zero = ViewCellMemory(threshold=0.0, rot_scale=0.0, trans_scale=0.0)
+    assert (zero.threshold, zero.rot_scale, zero.trans_scale) == (0.0, 0.0, 0.0)
+    for kw in ("threshold", "pose_threshold", "rot_scale", "trans_scale"):
+        with pytest.raises(ValueError, match=f"^{kw} must be"):
+            ViewCellMemory(**{kw: -1.0})
+    mem = ViewCellMemory(threshold=0.5, metric="euclidean")
+    first = mem.observe([0.0, 0.0], [1.0, 2.0, 0.5])
+    again = mem.observe([0.1, 0.0], [1.5, 2.0, 0.5], pose_cell=[4.0, 5.0, 6.0])
+    assert (first.sample, first.cell, first.is_relocalisation, first.matched_cell) == \
+        (0, 0, False, -1)
+    assert (again.sample, again.cell, again.is_relocalisation, again.matched_cell) == (1, 0, True, 0)
+    for ev in (first, again):
+        assert ev.matched_pose.dtype == np.float64 and ev.cell_pose_cell.dtype == np.float64
+    assert np.isnan(first.matched_pose).all() and np.isnan(first.cell_pose_cell).all()
+    np.testing.assert_array_equal(again.matched_pose, [1.0, 2.0, 0.5])
+    assert np.isnan(again.cell_pose_cell).all()  # the matched cell was stored without one
