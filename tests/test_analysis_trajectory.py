@@ -277,3 +277,14 @@ def test_loop_closure_scores_at_their_bounds():
         line = np.column_stack([np.arange(20.0), np.zeros(20), np.zeros(20)])   # no revisit
         none = loop_closure_scores(line, np.zeros(20, bool), np.arange(20), min_gap=5)
     assert np.isnan(none["precision"]) and np.isnan(none["recall"]) and none["n"] == 0
+
+
+def test_trajectory_pairs_are_refused_by_the_arguments_names():
+    good, short = np.zeros((4, 3)), np.zeros((3, 3))
+    for call in (align_rigid, ate_errors, rpe):
+        with pytest.raises(ValueError, match="^estimate must have 3 features"):
+            call(np.zeros((4, 2)), good)
+        with pytest.raises(ValueError, match="^reference must have 3 features"):
+            call(good, np.zeros((4, 2)))
+        with pytest.raises(ValueError, match="^estimate and reference must have the same number"):
+            call(good, short)
