@@ -792,3 +792,15 @@ def test_motions_compose_and_relate_row_by_row():
                                     wrap(a[i, 2] + b[i, 2])], rtol=1e-13)
     np.testing.assert_allclose(wrap([np.pi, -np.pi, 3 * np.pi + 0.5, -0.25]),
                                [-np.pi, -np.pi, -np.pi + 0.5, -0.25], atol=1e-12)
+
+
+def test_motions_are_computed_in_float64_whatever_the_inputs():
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(size=(5, 3)).astype(np.float32), rng.normal(size=(5, 3)).astype(np.float32)
+    a64, b64 = a.astype(np.float64), b.astype(np.float64)
+    for f in (compose, between):
+        for x, y in ((a, b64), (a64, b), (a, b)):
+            got = f(x, y)
+            assert got.dtype == np.float64 and np.array_equal(got, f(a64, b64))
+    assert wrap(a[:, 2] * 4).dtype == np.float64
+    assert np.array_equal(wrap(a[:, 2] * 4), wrap(a64[:, 2] * 4))
